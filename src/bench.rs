@@ -148,9 +148,10 @@ fn granflow_row(world: &Arc<World>, steps: u64, threads: usize) -> Result<Row> {
         particle_steps_per_second: n * steps as f64 / seconds,
         seconds,
         detail: format!(
-            "contacts {:.0} %, binning {:.0} %, integration {:.0} %, in/outflow {:.0} %, recording {:.0} %",
+            "contacts {:.0} %, neighbour list {:.0} % ({} builds), integration {:.0} %, in/outflow {:.0} %, recording {:.0} %",
             share(t.contacts),
-            share(t.binning),
+            share(t.neighbours),
+            stepper.neighbour_builds(),
             share(t.integrate),
             share(t.inflow_outflow),
             share(t.recording),

@@ -90,6 +90,11 @@ fn check(case: &PathBuf) -> Result<()> {
     );
     println!("particles        {} at t = 0, up to about {} (estimate)", world.initial.len(), world.particle_estimate);
     println!("contact slots    {} per particle, {} wall slots", world.contact_slots(), world.wall_slots());
+    println!(
+        "neighbour list   skin {:.3e} m (CPU stepper: rebuilt when a particle has moved {:.3e} m)",
+        world.neighbour_skin,
+        0.5 * world.neighbour_skin
+    );
     if world.bridge_reach > 0.0 {
         println!("liquid bridges   rupture at most {:.3e} m apart (cells cover this reach too)", world.bridge_reach);
     }

@@ -881,3 +881,29 @@ fn stl_scale_zero_or_negative() {
         );
     }
 }
+
+#[test]
+fn numerics_fields_are_checked() {
+    expect_rejected(
+        "contact_slots_zero",
+        with(base_case(), "/numerics", json!({ "contact_slots": 0 })),
+        "field `numerics.contact_slots`",
+        "0 is outside 1..=1024",
+        "leave it out for the default from the size ratio",
+    );
+    expect_rejected(
+        "reorder_interval_zero",
+        with(base_case(), "/numerics", json!({ "reorder_interval": 0 })),
+        "field `numerics.reorder_interval`",
+        "is 0",
+        "give the steps between reorders",
+    );
+    expect_rejected(
+        "neighbour_skin_negative",
+        with(base_case(), "/numerics", json!({ "neighbour_skin": -0.001 })),
+        "field `numerics.neighbour_skin`",
+        "must be zero or positive, got -0.001",
+        "give a value >= 0",
+    );
+    expect_accepted("neighbour_skin_zero", with(base_case(), "/numerics", json!({ "neighbour_skin": 0.0 })));
+}

@@ -9,6 +9,7 @@ use glam::{Vec3, Vec4};
 use granflow::cpu::contacts::{ContactInputs, ContactOutputs, particle_contacts};
 use granflow::gpu::contact_pass::GpuContactPass;
 use granflow::gpu::context::GpuContext;
+use granflow::grid::neighbours::NeighbourList;
 use granflow::grid::{CellLists, counting_sort};
 use granflow::layout::*;
 use granflow::stepper::Stepper;
@@ -133,7 +134,8 @@ fn compare_one_pass(ctx: &GpuContext, moisture: Option<serde_json::Value>) -> He
     let (slots, wall_slots) = (world.contact_slots(), world.wall_slots());
 
     // CPU reference of the same pass.
-    let inputs = ContactInputs::new(&world, &params, p, &cells);
+    let neighbours = NeighbourList::build(&world.grid, &cells, &p.position, world.bridge_reach);
+    let inputs = ContactInputs::new(&world, &params, p, &neighbours);
     let mut force = vec![Vec4::ZERO; n];
     let mut torque = vec![Vec4::ZERO; n];
     let mut contacts = vec![ContactSlot::default(); n * slots];

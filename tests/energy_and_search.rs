@@ -150,6 +150,100 @@ fn grid_search_finds_exactly_the_brute_force_pairs() {
     }
 }
 
+/// A box of `side` lattice points of 2 mm spheres 1 % closer than touching, jittered: every sphere
+/// starts in about six contacts and the pack expands against the walls (`box_walls(side × pitch)`).
+fn compressed_pack(side: usize, seed: u64) -> (f64, Vec<granflow::world::particles::NewParticle>) {
+    let (r, pitch) = (0.002f32, 0.00396f32);
+    let mut rng = Rng::new(seed);
+    let mut out = Vec::new();
+    for k in 0..side * side * side {
+        let (x, y, z) = (k % side, (k / side) % side, k / (side * side));
+        let jitter = Vec3::new(rng.normal() as f32, rng.normal() as f32, rng.normal() as f32) * 1e-5;
+        let p = (Vec3::new(x as f32, y as f32, z as f32) + 0.5) * pitch + jitter;
+        out.push(sphere(p, r, Vec3::ZERO));
+    }
+    (side as f64 * pitch as f64, out)
+}
+
+/// The compressed pack under gravity in a box twice as tall, with a neighbour-list `skin` and
+/// no reorders (the list is rebuilt by the half-skin rule alone).
+fn settling_pack(
+    side: usize,
+    seed: u64,
+    skin: f64,
+) -> (serde_json::Value, Vec<granflow::world::particles::NewParticle>) {
+    let (size, particles) = compressed_pack(side, seed);
+    let mut case = gas_case(size, linear_material(2e4, 0.5, 0.3, 0.05));
+    case["walls"][5]["shape"]["point"][2] = json!(2.0 * size);
+    case["time"]["gravity"] = json!([0.0, 0.0, -9.81]);
+    case["particle_sets"][0]["size"] = json!({"type": "constant", "diameter": 0.004});
+    case["numerics"] = json!({"reorder_interval": 100000, "neighbour_skin": skin});
+    (case, particles)
+}
+
+/// Partner ids of every touching pair of particle i, by brute force (the contact pass's test,
+/// squared distances), sorted.
+fn touching_partners(p: &granflow::world::particles::Particles, i: usize) -> Vec<u32> {
+    let xi = p.position[i];
+    let mut ids: Vec<u32> = (0..p.len())
+        .filter(|&j| {
+            let reach = xi.w + p.position[j].w;
+            j != i && (p.position[j].truncate() - xi.truncate()).length_squared() < reach * reach
+        })
+        .map(|j| p.id[j])
+        .collect();
+    ids.sort();
+    ids
+}
+
+#[test]
+fn neighbour_list_finds_every_contact_between_rebuilds() {
+    // Polydisperse spheres (size ratio 5, most of them small) in a gas under gravity, and a
+    // compressed pack springing up and settling: after every step, the contact rows (pairs found
+    // through a list built steps ago) are exactly the brute-force touching pairs.
+    let mut gas = gas_case(0.05, linear_material(5e4, 0.5, 0.3, 0.05));
+    gas["particle_sets"][0]["size"] = json!({"type": "uniform", "min": 0.002, "max": 0.01});
+    gas["time"]["gravity"] = json!([0.0, 0.0, -9.81]);
+    // Thin skins and no reorders: the list is rebuilt by the half-skin rule alone, every few steps.
+    gas["numerics"] = json!({"contact_slots": 128, "reorder_interval": 100000, "neighbour_skin": 1e-4});
+    let mut rng = Rng::new(8);
+    let mut spheres: Vec<granflow::world::particles::NewParticle> = Vec::new();
+    while spheres.len() < 600 {
+        let r = (0.001 * 5f64.powf(rng.uniform().powi(3))) as f32;
+        let p = Vec3::new(rng.uniform() as f32, rng.uniform() as f32, rng.uniform() as f32) * (0.05 - 2.0 * r) + r;
+        if spheres.iter().all(|q| q.position.distance(p) >= q.radius + r) {
+            let v = Vec3::new(rng.normal() as f32, rng.normal() as f32, rng.normal() as f32) * 0.5;
+            spheres.push(sphere(p, r, v));
+        }
+    }
+    let (settle, pack) = settling_pack(8, 4, 5e-5);
+    for (name, case, particles) in [("gas", gas, spheres), ("pack", settle, pack)] {
+        let world = world(&case);
+        let mut s = stepper(&world, &particles, 2);
+        let steps = 400;
+        let slots = world.contact_slots();
+        let mut contacts = 0;
+        for n in 1..=steps {
+            step(&mut s, 1);
+            let p = &s.state().particles;
+            for i in 0..p.len() {
+                let mut found: Vec<u32> = p.contacts[i * slots..(i + 1) * slots]
+                    .iter()
+                    .map(|c| c.partner)
+                    .take_while(|&id| id != u32::MAX)
+                    .collect();
+                found.sort();
+                assert_eq!(found, touching_partners(p, i), "{name}: particle {} at step {n}", p.id[i]);
+                contacts += found.len();
+            }
+        }
+        let builds = s.neighbour_builds();
+        println!("{name}: {} contacts over {steps} steps, all found; {builds} list builds", contacts / 2);
+        assert!(contacts > 2 * steps, "{name}: contacts to find");
+        assert!(builds > 4 && builds < steps as u64 / 4, "{name}: the list is rebuilt, and reused ({builds} builds)");
+    }
+}
+
 #[test]
 fn results_do_not_depend_on_the_thread_count() {
     let case = gas_case(0.06, linear_material(2e4, 0.5, 0.3, 0.05));
@@ -165,19 +259,24 @@ fn results_do_not_depend_on_the_thread_count() {
 #[test]
 fn resumed_run_is_bit_identical() {
     use granflow::output::checkpoint;
-    let world = world(&gas_case(0.06, linear_material(2e4, 0.5, 0.3, 0.05)));
-    let particles = gas(600, 0.06, 0.5, 33);
+    // A compressed pack springing up and settling under gravity: about six lasting contacts per
+    // sphere, whose partners cross cells between builds of the neighbour list (a wide skin, no
+    // reorder). The checkpoint (step 700) falls between builds, so the resumed run must rebuild the
+    // very list the straight run is using (from `neighbour_origin`): a fresh list orders the pairs
+    // of about 5 % of the spheres differently, and sums their forces in another order.
+    let (case, particles) = settling_pack(10, 33, 2e-3);
+    let world = world(&case);
     let mut straight = stepper(&world, &particles, 2);
-    step(&mut straight, 400);
+    step(&mut straight, 1200);
     let mut first = stepper(&world, &particles, 2);
-    step(&mut first, 250);
+    step(&mut first, 700);
     let dir = std::env::temp_dir().join(format!("granflow-resume-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("checkpoint.bin");
     checkpoint::write(&path, first.state(), world.contact_slots(), world.wall_slots(), &Default::default()).unwrap();
     let (state, _) = checkpoint::read(&path, world.contact_slots(), world.wall_slots()).unwrap();
     let mut resumed = granflow::cpu::CpuStepper::new(world.clone(), state, 2);
-    step(&mut resumed, 150);
+    step(&mut resumed, 500);
     std::fs::remove_dir_all(&dir).unwrap();
     let (a, b) = (straight.state().clone(), resumed.state().clone());
     assert_eq!(a.step, b.step);

@@ -30,6 +30,7 @@ use granflow::gpu::binning::{BinningTotals, GpuBinning, RANK_MAX, SORT_MAX, TOTA
 use granflow::gpu::contact_pass::{ContactPassOutput, GpuContactPass};
 use granflow::gpu::context::GpuContext;
 use granflow::gpu::loop_budget::{self, LLVMPIPE_LOOP_PASSES, LoopBudget, adapter_loop_budget, contact_pass_bound};
+use granflow::grid::neighbours::NeighbourList;
 use granflow::grid::{self, CellLists, GridSpec};
 use granflow::layout::*;
 use granflow::physics::wall_geometry::{closest_point_on_plane, closest_point_on_triangle};
@@ -146,7 +147,8 @@ fn cpu_pass(world: &World, p: &Particles, cells: &CellLists) -> Outputs {
     let n = p.len();
     let params = params_for(world, p);
     let (s, w) = (world.contact_slots(), world.wall_slots());
-    let inp = ContactInputs::new(world, &params, p, cells);
+    let neighbours = NeighbourList::build(&world.grid, cells, &p.position, world.bridge_reach);
+    let inp = ContactInputs::new(world, &params, p, &neighbours);
     let mut out = Outputs {
         force: vec![Vec4::ZERO; n],
         torque: vec![Vec4::ZERO; n],

@@ -421,6 +421,9 @@ pub struct Numerics {
     /// Memory the binning grid may take [bytes].
     #[serde(default = "default_grid_memory")]
     pub max_grid_memory: u64,
+    /// Skin of the CPU stepper's Verlet neighbour list [m]; default 0.2 × the smallest diameter.
+    #[serde(default)]
+    pub neighbour_skin: Option<f64>,
 }
 
 fn default_reorder_interval() -> u32 {
@@ -437,6 +440,7 @@ impl Default for Numerics {
             contact_slots: None,
             max_particles: None,
             max_grid_memory: default_grid_memory(),
+            neighbour_skin: None,
         }
     }
 }

@@ -414,6 +414,9 @@ pub fn validate(case: &Case, file: &str) -> Result<(), InputError> {
             "give the steps between reorders (100 is the default)",
         ));
     }
+    if let Some(skin) = case.numerics.neighbour_skin {
+        c.non_negative("numerics.neighbour_skin", skin)?;
+    }
     for (i, wall) in case.walls.iter().enumerate() {
         let f = format!("walls[{i}]");
         if !case.wall_materials.contains_key(&wall.material) {

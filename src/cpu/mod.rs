@@ -1,9 +1,11 @@
 //! The reference stepper: f32, the algorithm and order the shaders use, parallel over particles
 //! with rayon. One step is velocity Verlet around one contact pass:
-//! half kick + drift → outflow → inflow → binning → contacts → half kick.
+//! half kick + drift → outflow → inflow → neighbour list (rebuilt, binning included, only when
+//! it no longer holds) → contacts → half kick.
 
 pub mod contacts;
 
+use crate::grid::neighbours::VerletList;
 use crate::grid::{CellLists, counting_sort};
 use crate::layout::{ContactSlot, ContactSummary, WALL_NEW_CONTACT, WallContactSlot};
 use crate::record::{Recorder, StepWork, WallImpact};
@@ -20,8 +22,7 @@ pub struct CpuStepper {
     world: Arc<World>,
     state: SimState,
     pool: Arc<rayon::ThreadPool>,
-    cell_of: Vec<u32>,
-    cells: CellLists,
+    neighbours: VerletList,
     next_contacts: Vec<ContactSlot>,
     next_wall_contacts: Vec<WallContactSlot>,
     summaries: Vec<ContactSummary>,
@@ -34,14 +35,15 @@ pub struct CpuStepper {
 pub struct PhaseTimes {
     pub integrate: f64,
     pub inflow_outflow: f64,
-    pub binning: f64,
+    /// Neighbour-list checks and rebuilds (their binning included) and the periodic reorder.
+    pub neighbours: f64,
     pub contacts: f64,
     pub recording: f64,
 }
 
 impl PhaseTimes {
     pub fn total(&self) -> f64 {
-        self.integrate + self.inflow_outflow + self.binning + self.contacts + self.recording
+        self.integrate + self.inflow_outflow + self.neighbours + self.contacts + self.recording
     }
 }
 
@@ -60,12 +62,19 @@ impl CpuStepper {
     pub fn new(world: Arc<World>, state: SimState, threads: usize) -> Self {
         assert!(world.wall_slots() <= 16, "wall slots are bounded by the de-duplication bookkeeping");
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a rayon thread pool");
+        let p = &world.params;
+        let neighbours = VerletList::new(
+            p.domain_min.into(),
+            p.domain_max.into(),
+            world.max_radius,
+            world.bridge_reach,
+            world.neighbour_skin,
+        );
         CpuStepper {
             world,
             state,
             pool: Arc::new(pool),
-            cell_of: Vec::new(),
-            cells: CellLists::default(),
+            neighbours,
             next_contacts: Vec::new(),
             next_wall_contacts: Vec::new(),
             summaries: Vec::new(),
@@ -82,8 +91,9 @@ impl CpuStepper {
         &self.world
     }
 
-    /// Mutable access for tests that set up a state by hand.
+    /// Mutable access for tests that set up a state by hand (the neighbour list is rebuilt).
     pub fn state_mut(&mut self) -> &mut SimState {
+        self.state.neighbour_origin.clear();
         &mut self.state
     }
 
@@ -115,21 +125,22 @@ impl CpuStepper {
         });
     }
 
-    /// Counting sort of particles into cells, each cell in index order.
-    fn bin(&mut self) {
-        let grid = &self.world.grid;
-        let p = &self.state.particles;
-        self.cell_of.clear();
-        self.cell_of.extend(p.position.iter().map(|x| grid.cell_index(x.truncate())));
-        counting_sort(&self.cell_of, grid.num_cells(), &mut self.cells);
+    /// How many times the neighbour list was built.
+    pub fn neighbour_builds(&self) -> u64 {
+        self.neighbours.builds()
     }
 
-    /// Physically reorders every particle array by cell, for memory locality.
+    /// Physically reorders every particle array by the binning grid's cells (each cell in index
+    /// order, as the GPU stepper does), for memory locality.
     fn reorder(&mut self) {
-        self.bin();
-        let order = std::mem::take(&mut self.cells.items);
+        let grid = &self.world.grid;
+        let p = &self.state.particles;
+        let cell_of: Vec<u32> = p.position.iter().map(|x| grid.cell_index(x.truncate())).collect();
+        let mut cells = CellLists::default();
+        counting_sort(&cell_of, grid.num_cells(), &mut cells);
         let (s, w) = (self.world.contact_slots(), self.world.wall_slots());
-        self.state.particles.permute(&order, s, w);
+        self.state.particles.permute(&cells.items, s, w);
+        self.state.neighbour_origin.clear();
     }
 
     fn contact_pass(&mut self) {
@@ -145,7 +156,7 @@ impl CpuStepper {
         // The pass reads the particles and writes only their force and torque: hold those apart.
         let mut force = std::mem::take(&mut p.force);
         let mut torque = std::mem::take(&mut p.torque);
-        let inputs = ContactInputs::new(world, &params, p, &self.cells);
+        let inputs = ContactInputs::new(world, &params, p, self.neighbours.list());
         force
             .par_iter_mut()
             .zip(torque.par_iter_mut())
@@ -212,7 +223,7 @@ impl CpuStepper {
         if interval > 0 && self.state.step % interval == 0 {
             self.reorder();
         }
-        lap(&mut self.timings.binning);
+        lap(&mut self.timings.neighbours);
         self.half_kick(false);
         self.drift();
         lap(&mut self.timings.integrate);
@@ -221,8 +232,8 @@ impl CpuStepper {
         self.state.remove_outflow(&self.world);
         self.state.insert_inflow(&self.world, &mut self.warnings);
         lap(&mut self.timings.inflow_outflow);
-        self.bin();
-        lap(&mut self.timings.binning);
+        self.neighbours.update(&self.state.particles.position, &mut self.state.neighbour_origin);
+        lap(&mut self.timings.neighbours);
         self.contact_pass();
         lap(&mut self.timings.contacts);
         self.half_kick(true);

@@ -3,6 +3,8 @@
 //! `scatter.wgsl`, with the same deterministic result: the items of a cell are in index order
 //! (the CPU scatter is stable; the GPU scatters with atomics, then sorts each short cell list).
 
+pub mod neighbours;
+
 use glam::Vec3;
 
 /// A dense axis-aligned grid of cubic cells.

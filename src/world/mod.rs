@@ -85,6 +85,8 @@ pub struct World {
     /// Longest surface gap a liquid bridge can span before it ruptures [m] (0 when dry); the grid
     /// cells are at least the largest diameter plus this.
     pub bridge_reach: f32,
+    /// Skin of the CPU stepper's Verlet neighbour list [m] (`grid::neighbours`).
+    pub neighbour_skin: f32,
     pub timing: Timing,
     pub max_radius: f32,
     pub min_radius: f32,
@@ -377,6 +379,7 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
         output_interval: case.time.output_interval,
         checkpoint_interval: case.time.checkpoint_interval.unwrap_or(10.0 * case.time.output_interval),
     };
+    let neighbour_skin = case.numerics.neighbour_skin.unwrap_or(DEFAULT_SKIN_DIAMETERS * 2.0 * min_radius) as f32;
     Ok(World {
         case,
         case_dir: case_dir.to_path_buf(),
@@ -392,12 +395,17 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
         timing,
         max_radius: max_radius as f32,
         bridge_reach: bridge_reach as f32,
+        neighbour_skin,
         min_radius: min_radius as f32,
         initial,
         particle_estimate,
         warnings,
     })
 }
+
+/// Default Verlet skin in smallest diameters: LIGGGHTS' benchmark input uses 0.2 d too. A wider
+/// skin rebuilds less often but lists more pairs that do not touch.
+pub const DEFAULT_SKIN_DIAMETERS: f64 = 0.2;
 
 /// Loads, validates and resolves a case file.
 pub fn load(path: &Path) -> Result<World, InputError> {
