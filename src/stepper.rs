@@ -49,10 +49,6 @@ pub struct SimState {
     pub max_overlap_ratio: f32,
     /// Elastic energy stored in all contacts after the last step [J].
     pub elastic_energy: f64,
-    /// Centres and radii at the CPU stepper's last neighbour-list build (`grid::neighbours`), so a
-    /// resumed run rebuilds the same list; empty when the list must be rebuilt (no build yet, or
-    /// the particle arrays changed since: removal, insertion, reorder, a GPU run).
-    pub neighbour_origin: Vec<glam::Vec4>,
 }
 
 impl SimState {
@@ -80,7 +76,6 @@ impl SimState {
             }
         }
         self.particles.retain(&keep, world.contact_slots(), world.wall_slots());
-        self.neighbour_origin.clear();
     }
 
     /// Inserts what the inflows owe at the current time.
@@ -91,9 +86,6 @@ impl SimState {
         let max_diameter = 2.0 * world.max_radius as f64;
         let new =
             feed(&world.inflows, &mut self.inflow, &world.kinds, &self.particles, self.time, max_diameter, warnings);
-        if !new.is_empty() {
-            self.neighbour_origin.clear();
-        }
         for particle in new {
             self.inserted_mass += particle.mass as f64;
             self.inserted_count += 1;

@@ -43,9 +43,7 @@ fn setup_with(
         case["materials"]["m"]["moisture"] = m;
     }
     if let Some(slots) = contact_slots {
-        // Which contacts keep the few slots depends on the order they are visited in: a skin of 0
-        // rebuilds the CPU's neighbour list every step, in the order of the GPU's cell search.
-        case["numerics"] = json!({"contact_slots": slots, "neighbour_skin": 0.0});
+        case["numerics"] = json!({"contact_slots": slots});
     }
     let world = world(&case);
     let mut rng = Rng::new(8);
@@ -150,8 +148,8 @@ fn moist_trajectories_agree_with_the_cpu() {
 /// Slot overflows and the deepest overlap are counted at every GPU step, not only at the steps the
 /// host reads back: with 1 history slot per particle (too few once the spheres land) both
 /// steppers count the same overflows over 500 steps (5 synchronisations), far more than the
-/// steps at the synchronisations alone hold. (With the default skin the CPU counted 2,301
-/// against the GPU's 2,314: between list rebuilds it visits some contacts in another order.)
+/// steps at the synchronisations alone hold. Which contacts keep the few slots depends on
+/// the order they are visited in: the CPU's neighbour list is ordered as the GPU's cell search.
 #[test]
 fn slot_overflows_are_counted_every_step_on_the_gpu() {
     let Some(ctx) = gpu_or_skip() else { return };

@@ -261,9 +261,10 @@ fn resumed_run_is_bit_identical() {
     use granflow::output::checkpoint;
     // A compressed pack springing up and settling under gravity: about six lasting contacts per
     // sphere, whose partners cross cells between builds of the neighbour list (a wide skin, no
-    // reorder). The checkpoint (step 700) falls between builds, so the resumed run must rebuild the
-    // very list the straight run is using (from `neighbour_origin`): a fresh list orders the pairs
-    // of about 5 % of the spheres differently, and sums their forces in another order.
+    // reorder). The checkpoint (step 700) falls between builds, so the resumed run starts from a
+    // fresh list where the straight run uses an old one: in build order about 5 % of the spheres
+    // would list their pairs differently, so this holds only because every step puts the pairs in
+    // the cell-search order of the current positions.
     let (case, particles) = settling_pack(10, 33, 2e-3);
     let world = world(&case);
     let mut straight = stepper(&world, &particles, 2);

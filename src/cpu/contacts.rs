@@ -1,8 +1,8 @@
 //! The contact pass of one particle (CPU twin of `shaders/contacts.wgsl` and `walls.wgsl`): it
 //! gathers every particle-particle contact from its Verlet neighbour list (the GPU searches the 27
-//! neighbouring cells every step; a list built at the current positions holds the same pairs in
-//! the same order, `grid::neighbours`) and every wall contact, and writes its own force, torque
-//! and contact history. Each pair is computed from both sides
+//! neighbouring cells every step; the list is ordered as that search, `grid::neighbours`, so both
+//! visit the same touching pairs in the same order) and every wall contact, and writes its own
+//! force, torque and contact history. Each pair is computed from both sides
 //! with antisymmetric inputs, so both sides hold exact mirror images and no atomics are needed.
 
 use crate::grid::neighbours::NeighbourList;
@@ -84,6 +84,10 @@ struct ContactResult {
 
 /// Shared by particle and wall contacts: normal, tangential and rolling laws for one contact.
 #[allow(clippy::too_many_arguments)]
+// Inlined with the laws it calls: out of line, one call per contact with 16 arguments cost more
+// than the laws (500 dense-settle steps on one thread, with the prefetch: 5.4-6.8 s inlined,
+// 8.5-11 s not).
+#[inline(always)]
 fn resolve_contact(
     params: &ContactParams,
     normal: Vec3,
@@ -243,8 +247,9 @@ const PREFETCH_CONTACT_BYTES: usize = 8 * size_of::<ContactSlot>();
 
 /// Asks the cache for `bytes` of `rows` from element `start` (nothing past the end). History rows
 /// are `contact_slots` × 48 B apart and only their front is read, a pattern the hardware
-/// prefetcher misses: each row cost a memory round trip (1,000 steps of the dense settle on one
-/// thread took 19.7 s without this, 14.1 s with it).
+/// prefetcher misses: profiles put a quarter of the step on the first load of a row. (500 steps of
+/// the dense settle on one thread, five runs each side by side: 5.4-6.8 s with, 5.5-11 s without;
+/// this shared machine's memory is noisy, the prefetch makes the stepper less sensitive to it.)
 fn prefetch<T>(rows: &[T], start: usize, bytes: usize) {
     #[cfg(target_arch = "x86_64")]
     {

@@ -93,7 +93,7 @@ impl CpuStepper {
 
     /// Mutable access for tests that set up a state by hand (the neighbour list is rebuilt).
     pub fn state_mut(&mut self) -> &mut SimState {
-        self.state.neighbour_origin.clear();
+        self.neighbours.invalidate();
         &mut self.state
     }
 
@@ -140,7 +140,7 @@ impl CpuStepper {
         counting_sort(&cell_of, grid.num_cells(), &mut cells);
         let (s, w) = (self.world.contact_slots(), self.world.wall_slots());
         self.state.particles.permute(&cells.items, s, w);
-        self.state.neighbour_origin.clear();
+        self.neighbours.invalidate();
     }
 
     fn contact_pass(&mut self) {
@@ -229,10 +229,15 @@ impl CpuStepper {
         lap(&mut self.timings.integrate);
         self.state.time += self.world.params.dt as f64;
         self.state.step += 1;
+        let before = self.state.particles.len();
         self.state.remove_outflow(&self.world);
+        let kept = self.state.particles.len();
         self.state.insert_inflow(&self.world, &mut self.warnings);
+        if kept != before || self.state.particles.len() != kept {
+            self.neighbours.invalidate();
+        }
         lap(&mut self.timings.inflow_outflow);
-        self.neighbours.update(&self.state.particles.position, &mut self.state.neighbour_origin);
+        self.neighbours.update(&self.state.particles.position, &self.world.grid);
         lap(&mut self.timings.neighbours);
         self.contact_pass();
         lap(&mut self.timings.contacts);

@@ -69,9 +69,7 @@ pub struct GpuStepper {
 }
 
 impl GpuStepper {
-    pub fn new(ctx: GpuContext, world: Arc<World>, mut state: SimState) -> Result<Self> {
-        // The GPU searches cells every step and reorders on its own: a CPU list's origin is stale.
-        state.neighbour_origin.clear();
+    pub fn new(ctx: GpuContext, world: Arc<World>, state: SimState) -> Result<Self> {
         let limits = ctx.device.limits();
         let max_binding = limits.max_storage_buffer_binding_size as u64;
         let slot_bytes = world.particle_estimate.max(state.particles.len()) as u64

@@ -4,9 +4,10 @@
 //! the list can touch (each of the two moved less than skin/2), so the contact pass reads the list
 //! instead of searching 27 cells every step, and the binning runs only when the list is rebuilt.
 //!
-//! The candidates of a particle are in the order the 27-cell search finds them (cells z, y, x,
-//! each in index order), so a list built at the current positions gives the contact pass exactly
-//! the pairs, in exactly the order, of the GPU's per-step cell search (`shaders/contacts.wgsl`).
+//! Every step the candidates of each particle are put in the order the 27-cell search of the
+//! binning grid would visit them at the current positions (cells z, y, x, each in index order),
+//! so the contact pass sees exactly the touching pairs, in exactly the order, of the GPU's
+//! per-step cell search (`shaders/contacts.wgsl`), however old the list.
 
 use super::{CellLists, GridSpec, counting_sort};
 use glam::{Vec3, Vec4};
@@ -78,8 +79,6 @@ impl NeighbourList {
 
 /// A neighbour list kept valid across steps: rebuilt when a particle has moved more than half the
 /// skin since the last build, or when the particle arrays changed (insertion, removal, reorder).
-/// The centres at the last build (the origin) live in the simulation state, so a run resumed from
-/// a checkpoint rebuilds the very same list and continues bit for bit.
 pub struct VerletList {
     /// Cells wide enough for the longest candidate distance (2 r_max + margin).
     grid: GridSpec,
@@ -87,11 +86,14 @@ pub struct VerletList {
     skin: f32,
     /// The bridge reach (0 when dry) plus the skin.
     margin: f32,
+    /// Scratch: each particle's cell, in this list's grid at a build, in the binning grid when
+    /// ordering the rows.
     cell_of: Vec<u32>,
+    /// The binning of the last build.
     cells: CellLists,
     list: NeighbourList,
-    /// Whether `list` was built from the current origin.
-    built: bool,
+    /// Centres and radii at the last build; empty when the list must be rebuilt.
+    origin: Vec<Vec4>,
     builds: u64,
 }
 
@@ -107,9 +109,14 @@ impl VerletList {
             cell_of: Vec::new(),
             cells: CellLists::default(),
             list: NeighbourList::default(),
-            built: false,
+            origin: Vec::new(),
             builds: 0,
         }
+    }
+
+    /// The particle arrays changed (indices moved, particles came or went): rebuild before use.
+    pub fn invalidate(&mut self) {
+        self.origin.clear();
     }
 
     /// How many times the list was built.
@@ -122,35 +129,65 @@ impl VerletList {
         &self.list
     }
 
-    /// Makes the list valid at `position`. `origin` holds the centres it was built from (empty:
-    /// none, or the particle arrays changed since); when a particle has moved more than half the
-    /// skin from its origin, the origin becomes `position` and the list is rebuilt.
-    pub fn update(&mut self, position: &[Vec4], origin: &mut Vec<Vec4>) {
-        if !self.holds(position, origin) {
-            origin.clear();
-            origin.extend_from_slice(position);
-            self.built = false;
-        }
-        if !self.built {
+    /// Makes the list valid at `position`, rebuilding it when some particle has moved more than
+    /// half the skin since the last build, and orders each particle's candidates as the 27-cell
+    /// search of `order_grid` (the binning grid) at `position` would visit them.
+    pub fn update(&mut self, position: &[Vec4], order_grid: &GridSpec) {
+        if !self.holds(position) {
             self.cell_of.clear();
-            self.cell_of.extend(origin.iter().map(|x| self.grid.cell_index(x.truncate())));
+            self.cell_of.extend(position.iter().map(|x| self.grid.cell_index(x.truncate())));
             counting_sort(&self.cell_of, self.grid.num_cells(), &mut self.cells);
-            self.list = NeighbourList::build(&self.grid, &self.cells, origin, self.margin);
-            self.built = true;
+            self.list = NeighbourList::build(&self.grid, &self.cells, position, self.margin);
+            self.origin.clear();
+            self.origin.extend_from_slice(position);
             self.builds += 1;
         }
+        self.order_by_cells(position, order_grid);
     }
 
-    /// Whether a list built at `origin` still holds every pair that can touch at `position`.
-    fn holds(&self, position: &[Vec4], origin: &[Vec4]) -> bool {
-        if self.skin <= 0.0 || position.len() != origin.len() {
+    /// Whether the list built at `origin` still holds every pair that can touch at `position`.
+    fn holds(&self, position: &[Vec4]) -> bool {
+        if self.skin <= 0.0 || position.len() != self.origin.len() {
             return false;
         }
         let limit = (0.5 * self.skin) * (0.5 * self.skin);
-        position.par_iter().zip(origin.par_iter()).with_min_len(4096).all(|(x, x0)| {
+        position.par_iter().zip(self.origin.par_iter()).with_min_len(4096).all(|(x, x0)| {
             // Not `>`: a NaN displacement rebuilds too.
             (x.truncate() - x0.truncate()).length_squared() <= limit && x.w == x0.w
         })
+    }
+
+    /// Sorts each row by (cell of the partner in `grid` at `position`, partner index): the order
+    /// in which a 27-cell search visits them (cells z, y, x ascending, each in index order). The
+    /// contact pass sums forces and packs history rows in this order, so the CPU stepper gives
+    /// the GPU's search order at every step, however old the list, and a resumed run continues bit
+    /// for bit. The rows change little from step to step: insertion sort, a few % of the step.
+    fn order_by_cells(&mut self, position: &[Vec4], grid: &GridSpec) {
+        self.cell_of.clear();
+        self.cell_of.par_extend(position.par_iter().with_min_len(4096).map(|x| grid.cell_index(x.truncate())));
+        let key = |j: u32| (self.cell_of[j as usize], j);
+        // Rows of BUILD_CHUNK particles at a time, in parallel.
+        let mut chunks = Vec::with_capacity(position.len().div_ceil(BUILD_CHUNK));
+        let mut rest = self.list.items.as_mut_slice();
+        for first in (0..position.len()).step_by(BUILD_CHUNK) {
+            let last = (first + BUILD_CHUNK).min(position.len());
+            let rows = &self.list.offsets[first..=last];
+            let (chunk, tail) = rest.split_at_mut((rows[rows.len() - 1] - rows[0]) as usize);
+            chunks.push((rows, chunk));
+            rest = tail;
+        }
+        chunks.into_par_iter().for_each(|(rows, items)| {
+            for w in rows.windows(2) {
+                let row = &mut items[(w[0] - rows[0]) as usize..(w[1] - rows[0]) as usize];
+                for n in 1..row.len() {
+                    let mut m = n;
+                    while m > 0 && key(row[m - 1]) > key(row[m]) {
+                        row.swap(m - 1, m);
+                        m -= 1;
+                    }
+                }
+            }
+        });
     }
 }
 
@@ -160,7 +197,7 @@ mod tests {
     use crate::world::sizes::Rng;
 
     #[test]
-    fn list_holds_exactly_the_pairs_within_the_margin_in_cell_order() {
+    fn list_holds_exactly_the_pairs_within_the_margin_in_search_order() {
         let mut rng = Rng::new(3);
         let position: Vec<Vec4> = (0..2000)
             .map(|_| {
@@ -171,9 +208,9 @@ mod tests {
         let margin = 0.0005;
         let max_radius = position.iter().map(|x| x.w).fold(0.0, f32::max);
         let mut list = VerletList::new(Vec3::ZERO, Vec3::splat(0.04), max_radius, 0.0, margin);
-        let mut origin = Vec::new();
-        list.update(&position, &mut origin);
-        let cell = |x: Vec4| list.grid.cell_index(x.truncate());
+        let binning = GridSpec::covering(Vec3::ZERO, Vec3::splat(0.04), 2.0 * max_radius);
+        list.update(&position, &binning);
+        let cell = |x: Vec4| binning.cell_index(x.truncate());
         let mut pairs = 0;
         for (i, xi) in position.iter().enumerate() {
             let row = list.list().of(i);

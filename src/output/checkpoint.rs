@@ -1,6 +1,6 @@
 //! Checkpoints: the whole `SimState` in one file, written atomically, so a long run can resume
 //! exactly where it stopped. Layout: magic, a JSON header (scalars and counters), then the raw
-//! little-endian particle arrays in header order, then the neighbour-list origin.
+//! little-endian particle arrays in header order.
 
 use super::atomic::write_atomic;
 use crate::record::Totals;
@@ -30,9 +30,6 @@ struct Header {
     totals: Totals,
     /// Simulated times of the frames written so far, so outputs continue their series.
     frame_times: Vec<f64>,
-    /// Entries of `SimState::neighbour_origin` (0 or `particles`).
-    #[serde(default)]
-    neighbour_origin: usize,
 }
 
 /// What a resumed run needs besides the state.
@@ -64,7 +61,6 @@ pub fn write(
         overflow: state.overflow,
         totals: progress.totals.clone(),
         frame_times: progress.frame_times.clone(),
-        neighbour_origin: state.neighbour_origin.len(),
     };
     let json = serde_json::to_vec(&header).map_err(io::Error::other)?;
     let p = &state.particles;
@@ -81,7 +77,6 @@ pub fn write(
     bytes.extend_from_slice(cast_slice(&p.id));
     bytes.extend_from_slice(cast_slice(&p.contacts));
     bytes.extend_from_slice(cast_slice(&p.wall_contacts));
-    bytes.extend_from_slice(cast_slice(&state.neighbour_origin));
     write_atomic(path, &bytes)
 }
 
@@ -143,10 +138,6 @@ pub fn read(path: &Path, contact_slots: usize, wall_slots: usize) -> io::Result<
         overflow: header.overflow,
         max_overlap_ratio: 0.0,
         elastic_energy: 0.0,
-        neighbour_origin: take(&mut rest, header.neighbour_origin, path)?,
     };
-    if !state.neighbour_origin.is_empty() && state.neighbour_origin.len() != n {
-        return Err(invalid(path, "has a neighbour-list origin for another particle count"));
-    }
     Ok((state, Progress { totals: header.totals, frame_times: header.frame_times }))
 }

@@ -21,6 +21,7 @@ pub struct NormalContact {
 /// Normal force: linear spring-dashpot F = k δ + c δ̇ (thesis eqs 2.14-2.15) or Hertz
 /// F = 4/3 E* sqrt(R*) δ^{3/2} + c δ̇ (Hertz 1882; damping as LIGGGHTS/EDEM hertz), with
 /// c = 2 ζ sqrt(m* S_n) and the total clipped at zero so a contact never pulls.
+#[inline(always)]
 pub fn normal_force(params: &ContactParams, overlap: f32, overlap_rate: f32, m_eff: f32, r_eff: f32) -> NormalContact {
     let (elastic, stiffness, elastic_energy) = if params.model == MODEL_HERTZ {
         let contact_radius = (r_eff * overlap).sqrt();
@@ -65,6 +66,7 @@ pub fn project_onto_tangent_plane(spring: Vec3, normal: Vec3) -> Vec3 {
 /// Cundall-Strack tangential force: incremental spring ξ += v_t dt with per-contact history,
 /// dashpot c_t = 2 ζ sqrt(m* k_t), Coulomb cap |F_t| <= μ F_n; on slip the spring is reset so that
 /// it alone carries the capped force, ξ = -F_t / k_t (as in Luding 2008, without the dashpot term).
+#[inline(always)]
 pub fn tangential_force(
     params: &ContactParams,
     spring: Vec3,
@@ -116,6 +118,7 @@ pub struct RollingContact {
 /// capped at μ_r R_r F_n (a constant torque opposing rolling while it is mobilised), plus a
 /// viscous part C_r = 2 η_r sqrt(I_r k_r) below the cap. Because the torque is elastic below the
 /// cap it holds a sphere at rest and never drives a rotation backwards through zero.
+#[inline(always)]
 pub fn rolling_torque(
     params: &ContactParams,
     spring_torque: Vec3,
