@@ -6,7 +6,7 @@
 mod support;
 
 use glam::{Vec3, Vec4};
-use granflow::cpu::contacts::{ContactInputs, ContactOutputs, particle_contacts};
+use granflow::cpu::contacts::{ContactInputs, ContactOutputs, ContactScratch, particle_contacts};
 use granflow::gpu::contact_pass::GpuContactPass;
 use granflow::gpu::context::GpuContext;
 use granflow::grid::neighbours::NeighbourList;
@@ -141,6 +141,7 @@ fn compare_one_pass(ctx: &GpuContext, moisture: Option<serde_json::Value>) -> He
     let mut contacts = vec![ContactSlot::default(); n * slots];
     let mut wall_contacts = vec![WallContactSlot::default(); n * wall_slots];
     let mut summaries = vec![ContactSummary::default(); n];
+    let mut scratch = ContactScratch::default();
     for i in 0..n {
         let out = ContactOutputs {
             force: &mut force[i],
@@ -149,7 +150,7 @@ fn compare_one_pass(ctx: &GpuContext, moisture: Option<serde_json::Value>) -> He
             wall_contacts: &mut wall_contacts[i * wall_slots..(i + 1) * wall_slots],
             summary: &mut summaries[i],
         };
-        particle_contacts(&inputs, i, out);
+        particle_contacts(&inputs, i, out, &mut scratch);
     }
 
     let gpu = GpuContactPass::new(ctx, &world).run_once(ctx, &params, p, &cells).expect("GPU contact pass");

@@ -25,7 +25,7 @@
 mod support;
 
 use glam::{Vec3, Vec4};
-use granflow::cpu::contacts::{ContactInputs, ContactOutputs, occupied, particle_contacts};
+use granflow::cpu::contacts::{ContactInputs, ContactOutputs, ContactScratch, occupied, particle_contacts};
 use granflow::gpu::binning::{BinningTotals, GpuBinning, RANK_MAX, SORT_MAX, TOTAL_LEN};
 use granflow::gpu::contact_pass::{ContactPassOutput, GpuContactPass};
 use granflow::gpu::context::GpuContext;
@@ -156,6 +156,7 @@ fn cpu_pass(world: &World, p: &Particles, cells: &CellLists) -> Outputs {
         wall_contacts: vec![WallContactSlot::default(); n * w],
         summaries: vec![ContactSummary::default(); n],
     };
+    let mut scratch = ContactScratch::default();
     for i in 0..n {
         particle_contacts(
             &inp,
@@ -167,6 +168,7 @@ fn cpu_pass(world: &World, p: &Particles, cells: &CellLists) -> Outputs {
                 wall_contacts: &mut out.wall_contacts[i * w..(i + 1) * w],
                 summary: &mut out.summaries[i],
             },
+            &mut scratch,
         );
     }
     out

@@ -267,7 +267,21 @@ fn prefetch<T>(rows: &[T], start: usize, bytes: usize) {
     let _ = (rows, start, bytes);
 }
 
-pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs) {
+/// Working memory of the contact pass, reused from particle to particle (only the front it
+/// fills is read): a fresh candidate array per particle cost a 384-byte memset each, a third
+/// of a free-fall step.
+pub struct ContactScratch {
+    wall_candidates: [WallCandidate; MAX_WALL_CANDIDATES],
+}
+
+impl Default for ContactScratch {
+    fn default() -> Self {
+        let none = WallCandidate { distance2: 0.0, feature: 0, primitive: 0, point: Vec3::ZERO };
+        ContactScratch { wall_candidates: [none; MAX_WALL_CANDIDATES] }
+    }
+}
+
+pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scratch: &mut ContactScratch) {
     let params = inp.params;
     let dt = params.dt;
     let slots = params.contact_slots as usize;
@@ -413,8 +427,7 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs) {
         .filter(|s| s.bridge_volume > 0.0)
         .map(|s| rupture_distance(s.bridge_volume, wall_table(&inp.primitives[s.primitive as usize]).contact_angle))
         .fold(0.0f32, f32::max);
-    let mut candidates =
-        [WallCandidate { distance2: 0.0, feature: 0, primitive: 0, point: Vec3::ZERO }; MAX_WALL_CANDIDATES];
+    let candidates = &mut scratch.wall_candidates;
     let mut found = 0usize;
     let home_cell = inp.grid.cell_index(x);
     let nearby = inp.triangle_cells.cell(home_cell).iter().chain(inp.analytic.iter());

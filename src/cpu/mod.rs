@@ -13,7 +13,7 @@ use crate::stepper::{Blowup, SimState, Stepper};
 use crate::world::World;
 use crate::world::inflow::InflowProgress;
 use crate::world::particles::sphere_inertia;
-use contacts::{ContactInputs, ContactOutputs, occupied, particle_contacts};
+use contacts::{ContactInputs, ContactOutputs, ContactScratch, occupied, particle_contacts};
 use glam::Vec3;
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -164,9 +164,13 @@ impl CpuStepper {
             .zip(self.summaries.par_iter_mut())
             .enumerate()
             .with_min_len(128)
-            .for_each(|(i, (((force, torque), (contacts, wall_contacts)), summary))| {
-                particle_contacts(&inputs, i, ContactOutputs { force, torque, contacts, wall_contacts, summary });
-            });
+            .for_each_init(
+                ContactScratch::default,
+                |scratch, (i, (((force, torque), (contacts, wall_contacts)), summary))| {
+                    let out = ContactOutputs { force, torque, contacts, wall_contacts, summary };
+                    particle_contacts(&inputs, i, out, scratch);
+                },
+            );
         p.force = force;
         p.torque = torque;
         std::mem::swap(&mut p.contacts, &mut self.next_contacts);
