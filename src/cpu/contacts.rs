@@ -83,10 +83,10 @@ struct ContactResult {
 }
 
 /// Shared by particle and wall contacts: normal, tangential and rolling laws for one contact.
+/// Inlined with the laws it calls: out of line, one call per contact with 16 arguments cost more
+/// than the laws (500 dense-settle steps on one thread, with the prefetch: 5.4-6.8 s inlined,
+/// 8.5-11 s not).
 #[allow(clippy::too_many_arguments)]
-// Inlined with the laws it calls: out of line, one call per contact with 16 arguments cost more
-// than the laws (500 dense-settle steps on one thread, with the prefetch: 5.4-6.8 s inlined,
-// 8.5-11 s not).
 #[inline(always)]
 fn resolve_contact(
     params: &ContactParams,
@@ -240,10 +240,11 @@ fn wall_contact_radius(prim: &WallPrimitive, radius: f32) -> f32 {
     }
 }
 
-/// Particles ahead whose history rows are prefetched, and how much of a particle row: 8 slots,
-/// more than a dense bed's contacts per particle.
+/// Particles ahead whose history rows are prefetched, and how much of their rows: 8 particle
+/// slots, more than a dense bed's contacts per particle, and the first cache line of wall slots.
 const PREFETCH_AHEAD: usize = 4;
 const PREFETCH_CONTACT_BYTES: usize = 8 * size_of::<ContactSlot>();
+const PREFETCH_WALL_BYTES: usize = 64;
 
 /// Asks the cache for `bytes` of `rows` from element `start` (nothing past the end). History rows
 /// are `contact_slots` × 48 B apart and only their front is read, a pattern the hardware
@@ -293,10 +294,10 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
     let mass = inp.velocity[i].w;
     let omega = inp.angular_velocity[i].truncate();
     let material = inp.material[i] as usize;
-    // Rows are packed from the front and end at the first empty slot.
-    // The rows of particle i + 4 will be needed soon: ask for them now (see `prefetch`).
+    // The rows of a particle a few ahead will be needed soon: ask for them now (see `prefetch`).
     prefetch(inp.contacts, (i + PREFETCH_AHEAD) * slots, PREFETCH_CONTACT_BYTES);
-    prefetch(inp.wall_contacts, (i + PREFETCH_AHEAD) * wall_slots, 64);
+    prefetch(inp.wall_contacts, (i + PREFETCH_AHEAD) * wall_slots, PREFETCH_WALL_BYTES);
+    // Rows are packed from the front and end at the first empty slot.
     let old = occupied(&inp.contacts[i * slots..(i + 1) * slots], |s| s.partner);
     let old_wall = occupied(&inp.wall_contacts[i * wall_slots..(i + 1) * wall_slots], |s| s.primitive);
     let mut summary = ContactSummary::default();
