@@ -99,6 +99,13 @@ struct ContactSummary {
     _pad: array<u32, 3>,
 }
 
+struct InflowRegion {
+    lo: vec3<f32>,
+    capacity: u32,
+    hi: vec3<f32>,
+    _pad: u32,
+}
+
 // Linear thread index of a 1D kernel dispatched in 2D beyond 65,535 workgroups
 // (`gpu::context::dispatch_size`).
 fn thread_index(gid: vec3<u32>, groups: vec3<u32>) -> u32 {

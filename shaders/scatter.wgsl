@@ -42,8 +42,9 @@ const TOTAL_UNSORTED_CELL: u32 = 4u;
 @group(0) @binding(6) var<storage, read_write> status: array<atomic<u32>>;
 @group(0) @binding(7) var<storage, read_write> status_total: array<u32>;
 
-fn num_cells() -> u32 {
-    return params.grid_dims.x * params.grid_dims.y * params.grid_dims.z;
+// The grid's cells and the parking cell of particles that left the domain (bin_count.wgsl).
+fn num_bins() -> u32 {
+    return params.grid_dims.x * params.grid_dims.y * params.grid_dims.z + 1u;
 }
 
 @compute @workgroup_size(64)
@@ -59,7 +60,7 @@ fn scatter(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
 @compute @workgroup_size(64)
 fn sort_cells(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let c = thread_index(gid, groups);
-    if c >= num_cells() {
+    if c >= num_bins() {
         return;
     }
     let start = offsets[c];

@@ -160,7 +160,7 @@ fn granflow_row(world: &Arc<World>, steps: u64, threads: usize) -> Result<Row> {
 }
 
 /// The GPU stepper on `ctx`: one step first (upload, first dispatches; not timed), then `steps`
-/// steps and the read-back that ends them, synchronisations every `reorder_interval` steps included.
+/// steps and the read-back that ends them, the reorders on the device every `reorder_interval` steps included.
 fn gpu_row(ctx: GpuContext, world: &Arc<World>, steps: u64) -> Result<Row> {
     let adapter = ctx.describe();
     let interval = world.case.numerics.reorder_interval;
@@ -185,7 +185,7 @@ fn gpu_row(ctx: GpuContext, world: &Arc<World>, steps: u64) -> Result<Row> {
         worker_count: 0,
         particle_steps_per_second: n * steps as f64 / seconds,
         seconds,
-        detail: format!("{adapter}; host synchronisation every {interval} steps included"),
+        detail: format!("{adapter}; reorder on the device every {interval} steps included"),
     })
 }
 

@@ -210,5 +210,17 @@ pub struct ContactSummary {
     pub _pad: [u32; 3],
 }
 
+/// The box in which the GPU looks for the particles an inflow must not overlap
+/// (shaders/inflow.wgsl). Mirrors `InflowRegion`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct InflowRegion {
+    pub lo: [f32; 3],
+    /// Entries of the result buffer.
+    pub capacity: u32,
+    pub hi: [f32; 3],
+    pub _pad: u32,
+}
+
 /// Flags `ContactSummary::max_overlap_partner` as a wall primitive.
 pub const WALL_PARTNER: u32 = 1 << 31;

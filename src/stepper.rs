@@ -5,8 +5,8 @@ use crate::layout::{ContactSummary, WALL_PARTNER};
 use crate::record::Recorder;
 use crate::world::World;
 use crate::world::inflow::{InflowProgress, feed};
-use crate::world::particles::Particles;
-use glam::Vec3;
+use crate::world::particles::{NewParticle, Particles};
+use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -83,15 +83,33 @@ impl SimState {
         if world.inflows.is_empty() {
             return;
         }
-        let max_diameter = 2.0 * world.max_radius as f64;
-        let new =
-            feed(&world.inflows, &mut self.inflow, &world.kinds, &self.particles, self.time, max_diameter, warnings);
-        for particle in new {
-            self.inserted_mass += particle.mass as f64;
-            self.inserted_count += 1;
-            self.particles.push(particle, self.next_id, world.contact_slots(), world.wall_slots());
-            self.next_id += 1;
+        let present = std::mem::take(&mut self.particles.position);
+        let new = self.take_inflow(world, &present, warnings);
+        self.particles.position = present;
+        for (particle, id) in new {
+            self.particles.push(particle, id, world.contact_slots(), world.wall_slots());
         }
+    }
+
+    /// What the inflows owe at the current time, with the ids the new particles get, given the
+    /// centres and radii of the particles present (at least of those near the owing inflows, see
+    /// `inflow::owing_region`); counts them as inserted. The GPU stepper appends them on the device.
+    pub fn take_inflow(
+        &mut self,
+        world: &World,
+        present: &[Vec4],
+        warnings: &mut Vec<String>,
+    ) -> Vec<(NewParticle, u32)> {
+        let max_diameter = 2.0 * world.max_radius as f64;
+        let new = feed(&world.inflows, &mut self.inflow, &world.kinds, present, self.time, max_diameter, warnings);
+        new.into_iter()
+            .map(|particle| {
+                self.inserted_mass += particle.mass as f64;
+                self.inserted_count += 1;
+                self.next_id += 1;
+                (particle, self.next_id - 1)
+            })
+            .collect()
     }
 
     /// Net force of the particles on each wall [N], from the last step's wall contacts.

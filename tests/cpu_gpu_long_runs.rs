@@ -187,9 +187,6 @@ fn pour_kinetic_energy_history_agrees_within_two_percent() {
     case["wall_materials"]["steel"]["normal_model"]["stiffness"] = json!(5e4);
     case["inflows"] = json!([{"particle_set": "beads", "region": {"type": "box", "min": [0.005, 0.005, 0.04], "max": [0.095, 0.095, 0.06]},
                               "mass_rate": 3.0, "stop": 0.08, "velocity": [0.0, 0.0, -1.0], "velocity_spread": 0.05, "seed": 3}]);
-    // The GPU stepper inserts inflow when it synchronises: every 20 steps here, not 100, so its
-    // particles start at most 20 steps late.
-    case["numerics"] = json!({"reorder_interval": 20});
     let world = world(&case);
     let mut history: [Vec<(f64, f64, u64)>; 2] = [Vec::new(), Vec::new()];
     let (cpu_s, gpu_s) = both(&world, ctx, |gpu, s| {

@@ -164,3 +164,110 @@ fn slot_overflows_are_counted_every_step_on_the_gpu() {
     assert!(rel(g.contact as f64, c.contact as f64) < 1e-3, "overflow counts");
     assert_eq!(g.wall, c.wall);
 }
+
+/// Inflow, outflow and the reorder on the device follow the CPU step for step: 2,000 spheres
+/// falling at 3 m/s out of the domain's open floor while an inflow at the top feeds 4e5 per
+/// second into a region they still crowd (so the overlap test rejects places), arrays reordered
+/// every 40 steps. After 700 steps both steppers have inserted and removed the same particles and
+/// hold them in the same order, at positions within 1e-3 of the smallest radius; and a GPU run
+/// whose state is read every 37 steps (a read-back, removal of the parked particles, upload), in
+/// buffers the inflow outgrows, is bit-identical to one read only at the end.
+#[test]
+fn inflow_outflow_and_reorders_follow_the_cpu_and_reading_the_state_changes_nothing() {
+    let Some(ctx) = gpu_or_skip() else { return };
+    let plane = |name: &str, point: [f64; 3], normal: [f64; 3]| json!({"name": name, "material": "w", "shape": {"type": "plane", "point": point, "normal": normal}});
+    let walls = json!([
+        plane("x0", [-0.022, 0.0, 0.0], [1.0, 0.0, 0.0]),
+        plane("x1", [0.022, 0.0, 0.0], [-1.0, 0.0, 0.0]),
+        plane("y0", [0.0, -0.022, 0.0], [0.0, 1.0, 0.0]),
+        plane("y1", [0.0, 0.022, 0.0], [0.0, -1.0, 0.0]),
+    ]);
+    let mut case = base_case(hertz_material(2e8, 0.5, 0.5, 0.05), [0.0, 0.0, -9.81], walls, 0.1);
+    case["domain"] = json!({"min": [-0.04, -0.04, 0.0], "max": [0.04, 0.04, 0.09]});
+    case["particle_sets"][0]["size"] = json!({"type": "uniform", "min": 0.002, "max": 0.004});
+    case["inflows"] = json!([{"particle_set": "p", "region": {"type": "box", "min": [-0.02, -0.02, 0.055], "max": [0.02, 0.02, 0.075]},
+                              "count_rate": 4e5, "stop": 0.004, "velocity": [0.0, 0.0, -3.0], "velocity_spread": 0.3, "seed": 5}]);
+    case["numerics"] = json!({"reorder_interval": 40});
+    let world = world(&case);
+    let mut rng = Rng::new(9);
+    let mut particles: Vec<granflow::world::particles::NewParticle> = Vec::new();
+    while particles.len() < 2000 {
+        let r = rng.range(0.001, 0.002) as f32;
+        let p = Vec3::new(rng.range(-0.02, 0.02) as f32, rng.range(-0.02, 0.02) as f32, rng.range(0.0021, 0.07) as f32);
+        if particles.iter().all(|q| q.position.distance(p) > q.radius + r) {
+            let v = Vec3::new(rng.normal() as f32 * 0.3, rng.normal() as f32 * 0.3, -3.0);
+            particles.push(world.kinds[0].particle(p, r, v));
+        }
+    }
+    let initial = |world: &granflow::world::World, particles: &[granflow::world::particles::NewParticle]| {
+        let mut state = initial(world, particles);
+        state.inflow = world.inflows.iter().map(granflow::world::inflow::InflowProgress::new).collect();
+        state
+    };
+    let steps = 700;
+    let mut cpu = granflow::cpu::CpuStepper::new(world.clone(), initial(&world, &particles), 2);
+    run(&mut cpu, steps);
+    let mut gpu = GpuStepper::new(ctx, world.clone(), initial(&world, &particles)).unwrap();
+    run(&mut gpu, steps);
+    let (c, g) = (cpu.state().clone(), gpu.state().clone());
+    let worst = c
+        .particles
+        .position
+        .iter()
+        .zip(&g.particles.position)
+        .map(|(a, b)| a.truncate().distance(b.truncate()))
+        .fold(0.0f32, f32::max);
+    let tolerance = 1e-3 * world.min_radius;
+    println!(
+        "after {steps} steps: inserted cpu {} gpu {}, left cpu {} gpu {}, present cpu {} gpu {}; largest position \
+         difference {worst:.3e} m (tolerance {tolerance:.1e} m)",
+        c.inserted_count,
+        g.inserted_count,
+        c.outflow.total_count(),
+        g.outflow.total_count(),
+        c.particles.len(),
+        g.particles.len()
+    );
+    assert!(c.inserted_count > 100 && c.outflow.total_count() > 50, "inflow and outflow must both happen");
+    assert!(c.inserted_count < (4e5 * c.time / 2.0) as u64, "the region is crowded: places are rejected");
+    assert_eq!((g.inserted_count, g.outflow.total_count()), (c.inserted_count, c.outflow.total_count()));
+    assert_eq!(g.particles.id, c.particles.id, "the same particles in the same order");
+    assert!(worst <= tolerance);
+    assert!(rel(g.outflow.total_mass(), c.outflow.total_mass()) < 1e-12);
+    // Read every 37 steps, and in buffers sized for 2,010 particles, which the inflow outgrows (a
+    // read-back and an upload into buffers twice the size): the same run to the bit.
+    case["numerics"]["max_particles"] = json!(2010);
+    let small = support::world(&case);
+    let ctx = GpuContext::new().unwrap().unwrap();
+    let mut read_often = GpuStepper::new(ctx, small.clone(), initial(&small, &particles)).unwrap();
+    let mut totals = Totals::default();
+    for k in 1..=steps {
+        read_often.step(&mut totals).expect("no blow-up");
+        if k % 37 == 0 {
+            read_often.state();
+        }
+    }
+    let r = read_often.state();
+    // The slots past a row's end hold whatever a step long ago left there: not part of the state.
+    assert!(same_particles(&r.particles, &g.particles), "reading the state changed the run");
+    assert_eq!((r.inserted_count, &r.outflow), (g.inserted_count, &g.outflow));
+}
+
+/// Every particle array equal to the bit, and each history row's occupied slots.
+fn same_particles(a: &granflow::world::particles::Particles, b: &granflow::world::particles::Particles) -> bool {
+    use granflow::layout::EMPTY_SLOT;
+    let rows = |p: &granflow::world::particles::Particles| {
+        let (s, w) = (p.contacts.len() / p.len(), p.wall_contacts.len() / p.len());
+        let contacts: Vec<Vec<_>> =
+            p.contacts.chunks(s).map(|r| r.iter().take_while(|c| c.partner != EMPTY_SLOT).copied().collect()).collect();
+        let walls: Vec<Vec<_>> = p
+            .wall_contacts
+            .chunks(w)
+            .map(|r| r.iter().take_while(|c| c.primitive != EMPTY_SLOT).copied().collect())
+            .collect();
+        (contacts, walls)
+    };
+    (&a.position, &a.velocity, &a.angular_velocity, &a.force, &a.torque, &a.material, &a.id)
+        == (&b.position, &b.velocity, &b.angular_velocity, &b.force, &b.torque, &b.material, &b.id)
+        && rows(a) == rows(b)
+}

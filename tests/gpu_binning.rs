@@ -83,7 +83,10 @@ fn params(grid: &GridSpec, num_particles: u32) -> SimParams {
 }
 
 struct GpuResult {
+    /// The grid's cells (the parking cell's items are the last ones of `items`).
     lists: CellLists,
+    /// The offsets with the parking cell's: num_cells + 2 entries.
+    offsets_with_parking: Vec<u32>,
     cell_of: Vec<u32>,
     status: Vec<u32>,
     seconds: f64,
@@ -107,11 +110,13 @@ fn gpu_bin(gpu: &Gpu, grid: &GridSpec, positions: &[Vec4], runs: usize) -> GpuRe
         submit(gpu, enc);
         seconds = start.elapsed().as_secs_f64();
     }
+    let offsets_with_parking: Vec<u32> = ctx.read(&bufs.offsets, num_cells as usize + 2).unwrap();
     GpuResult {
         lists: CellLists {
-            offsets: ctx.read(&bufs.offsets, num_cells as usize + 1).unwrap(),
+            offsets: offsets_with_parking[..num_cells as usize + 1].to_vec(),
             items: ctx.read(&bufs.items, n as usize).unwrap(),
         },
+        offsets_with_parking,
         cell_of: ctx.read(&bufs.cell_of, n as usize).unwrap(),
         status: ctx.read(&bufs.status, STATUS_LEN).unwrap(),
         seconds,
@@ -267,6 +272,35 @@ fn cell_of_64_particles() {
     assert_eq!(status[STATUS_RANKED], 0);
 }
 
+/// Particles that left the domain (radius negated) go to the parking cell after every grid cell,
+/// in increasing index like any cell, and no grid cell holds them: the CPU's counting sort with
+/// one more cell for them gives the same lists.
+#[test]
+fn parked_particles_go_to_the_parking_cell_last() {
+    let Some(gpu) = gpu() else { return };
+    let mut rng = Rng(11);
+    let grid = GridSpec { origin: Vec3::ZERO, cell_size: 0.01, dims: [30, 20, 10] };
+    let mut positions = random_positions(&mut rng, &grid, 50_000, 0.0);
+    for (i, p) in positions.iter_mut().enumerate() {
+        if i % 7 == 3 {
+            p.w = -p.w;
+        }
+    }
+    let parking = grid.num_cells() as u32;
+    let cells: Vec<u32> =
+        positions.iter().map(|p| if p.w < 0.0 { parking } else { grid.cell_index(p.truncate()) }).collect();
+    let mut lists = CellLists::default();
+    grid::counting_sort(&cells, grid.num_cells() + 1, &mut lists);
+    let got = gpu_bin(gpu, &grid, &positions, 1);
+    let offsets = &got.offsets_with_parking;
+    assert_eq!(got.cell_of, cells);
+    assert!(*offsets == lists.offsets, "offsets differ at {:?}", first_difference(offsets, &lists.offsets));
+    assert!(got.lists.items == lists.items, "items differ at {:?}", first_difference(&got.lists.items, &lists.items));
+    let parked = positions.len() as u32 - offsets[grid.num_cells()];
+    assert_eq!(parked, (0..positions.len()).filter(|i| i % 7 == 3).count() as u32);
+    assert_eq!(got.status[STATUS_MAX_COUNT], parked, "the parking cell is the largest and counted");
+}
+
 /// Points within a few ULP of every cell face, so that a division that is not correctly rounded
 /// would put some of them into the neighbouring cell.
 #[test]
@@ -295,7 +329,7 @@ fn cell_index_is_exact_at_cell_faces() {
             x
         };
         let positions: Vec<Vec4> =
-            (0..100_000).map(|_| Vec4::new(face(&mut rng, 0), face(&mut rng, 1), face(&mut rng, 2), 0.0)).collect();
+            (0..100_000).map(|_| Vec4::new(face(&mut rng, 0), face(&mut rng, 1), face(&mut rng, 2), 0.005)).collect();
         // How often the shader's first guess (a reciprocal) is off and the exact test corrects it.
         corrected += positions
             .iter()
@@ -319,7 +353,7 @@ fn large_cells_sorted_by_rank() {
     let mut positions = random_positions(&mut rng, &grid, 30_000, 0.0);
     let in_cell = |rng: &mut Rng, c: [f32; 3]| {
         (grid.origin + (Vec3::from_array(c) + Vec3::new(rng.unit(), rng.unit(), rng.unit()) * 0.999) * grid.cell_size)
-            .extend(0.0)
+            .extend(0.005)
     };
     // SORT_MAX + 1 particles in one cell, 5,000 in another, interleaved with the rest.
     for k in 0..(SORT_MAX as usize + 1) {
@@ -342,7 +376,7 @@ fn oversized_cell_is_flagged_and_still_grouped() {
     let mut positions = random_positions(&mut rng, &grid, 80_000, 0.0);
     for (i, p) in positions.iter_mut().enumerate() {
         if i % 8 != 0 {
-            *p = Vec4::new(1.5, 2.5, 0.5, 0.0);
+            *p = Vec4::new(1.5, 2.5, 0.5, 0.005);
         }
     }
     let (cells, lists) = cpu_bin(&grid, &positions);
@@ -374,12 +408,12 @@ fn status_totals_sum_over_binnings() {
     let calm = random_positions(&mut rng, &grid, n, 0.0);
     let mut ranked = calm.clone();
     for k in 0..600 {
-        ranked[k] = Vec4::new(0.5, 0.5, 0.5, 0.0);
-        ranked[n - 1 - k] = Vec4::new(5.5, 4.5, 3.5, 0.0);
+        ranked[k] = Vec4::new(0.5, 0.5, 0.5, 0.005);
+        ranked[n - 1 - k] = Vec4::new(5.5, 4.5, 3.5, 0.005);
     }
     let mut crowded = calm.clone();
     for p in crowded.iter_mut().take(RANK_MAX as usize + 1) {
-        *p = Vec4::new(2.5, 1.5, 3.5, 0.0);
+        *p = Vec4::new(2.5, 1.5, 3.5, 0.005);
     }
     let params_buf = ctx.uniform("params", &params(&grid, n as u32));
     let pos_buf = ctx.storage("positions", &calm);
@@ -456,6 +490,8 @@ fn sort_stage_worst_case_cells() {
             unsorted.extend_from_slice(&cell);
             offsets.push(unsorted.len() as u32);
         }
+        // The parking cell of particles that left the domain, after the grid's cells: empty.
+        offsets.push(unsorted.len() as u32);
         cell_of.extend_from_slice(&cell_of_id);
         let grid = GridSpec { origin: Vec3::ZERO, cell_size: 1.0, dims: [sizes.len() as u32, 1, 1] };
         let bufs = gpu.binning.buffers(ctx, n, sizes.len() as u32);

@@ -1,8 +1,8 @@
 //! The GPU stepper reads its binning status back at synchronisations: crowded cells sorted by rank
 //! are counted and warned about once, a cell too crowded for the in-cell sort stops the run with
-//! a message naming the cell, the count and what to change. The crowded cells here are made of
-//! particles that left the domain through one cell's face and wait, parked in that edge cell,
-//! for the host to remove them. Runs on lavapipe in CI (GRANFLOW_REQUIRE_GPU=1).
+//! a message naming the cell, the count and what to change. The crowded cell here is the parking
+//! cell: particles that left the domain wait there, outside every neighbour search, for the host to
+//! remove them at the next output. Runs on lavapipe in CI (GRANFLOW_REQUIRE_GPU=1).
 
 mod support;
 
@@ -19,7 +19,7 @@ use support::*;
 
 /// A box of 4 mm beads on a floor; `leaving` beads start within half a step of the domain's
 /// −z face inside the footprint of one cell, moving down at 1 m/s, so all of them leave in the
-/// first step and are parked in that cell; 200 beads rest on the floor elsewhere.
+/// first step and are parked; 200 beads rest on the floor elsewhere.
 fn setup(leaving: usize) -> (std::sync::Arc<granflow::world::World>, SimState) {
     let walls = json!([{"name": "floor", "material": "w", "shape": {"type": "plane", "point": [0, 0, 0], "normal": [0, 0, 1]}}]);
     let mut case = base_case(linear_material(2e4, 0.5, 0.5, 0.0), [0.0, 0.0, -9.81], walls, 0.02);
@@ -77,7 +77,7 @@ fn crowded_cells_sorted_by_rank_are_counted_and_warned_about_once() {
     assert_eq!(b.binnings, 10);
     assert_eq!(b.ranked_cells, 10, "one crowded cell in each of the 10 binnings");
     assert_eq!(b.unsorted_cells, 0);
-    assert_eq!(b.max_count, leaving as u32, "the parked beads alone fill the outlet cell");
+    assert_eq!(b.max_count, leaving as u32, "the parked beads fill the parking cell");
     assert_eq!(warnings.len(), 1, "{warnings:?}");
     assert!(
         warnings[0].contains("sorted by rank") && warnings[0].contains(&format!("largest {leaving}")),
@@ -116,10 +116,10 @@ fn a_cell_too_crowded_to_sort_stops_the_run_with_what_to_change() {
     assert!(text.starts_with("the GPU run had to stop at t = "), "{text}");
     assert!(text.contains(&format!("more than {RANK_MAX} particles")), "{text}");
     assert!(text.contains(&format!("largest cell: {leaving} particles")), "{text}");
-    assert!(text.contains("cell (2, 3, 0)"), "{text}");
-    assert!(text.contains("--backend cpu") && text.contains("numerics.reorder_interval"), "{text}");
+    assert!(text.contains("the list of particles that left the domain since the last output"), "{text}");
+    assert!(text.contains("--backend cpu") && text.contains("time.output_interval"), "{text}");
     let b = gpu.binning_totals();
-    assert_eq!((b.binnings, b.unsorted_cells, b.unsorted_cell), (3, 3, Some(world.grid.linear_index([2, 3, 0]))));
+    assert_eq!((b.binnings, b.unsorted_cells, b.unsorted_cell), (3, 3, Some(world.grid.num_cells() as u32)));
     // Through `step` instead: the same stop, returned by the step after the read-back.
     let (world, state) = setup(leaving);
     let ctx = GpuContext::new().unwrap().unwrap();

@@ -104,6 +104,7 @@ fn wgsl_structs_mirror_the_rust_layouts() {
             _pad
         ]
     );
+    check_mirror!(m, InflowRegion, [lo, capacity, hi, _pad]);
 }
 
 #[test]

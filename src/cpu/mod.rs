@@ -222,7 +222,7 @@ impl CpuStepper {
             *slot += (now - clock).as_secs_f64();
             clock = now;
         };
-        // Reorder at the same steps as the GPU stepper synchronises, so both sum in one order.
+        // Reorder at the same steps as the GPU stepper does on the device, so both sum in one order.
         let interval = self.world.case.numerics.reorder_interval as u64;
         if interval > 0 && self.state.step % interval == 0 {
             self.reorder();

@@ -1,8 +1,11 @@
 //! GPU binning by counting sort, stage for stage the twin of `crate::grid::counting_sort`:
 //! `bin_count.wgsl` (cell per particle, count per cell), `scan.wgsl` (exclusive prefix sum, multi
 //! level), `scatter.wgsl` (atomic scatter, then the cells put back into index order). The result
-//! in `BinningBuffers::offsets` (num_cells + 1) and `BinningBuffers::items` (num_particles) equals
-//! the CPU's `CellLists` exactly. Everything is recorded into the caller's encoder: no read-back.
+//! in `BinningBuffers::offsets` (num_cells + 1, then the parking cell) and `BinningBuffers::items`
+//! (num_particles) equals the CPU's `CellLists` exactly for particles inside the domain. Particles
+//! that left it (radius negated) go to the parking cell, `num_cells`, after every grid cell: the
+//! CPU removes them at once, the GPU when the host next synchronises. Everything is recorded into
+//! the caller's encoder: no read-back.
 
 use super::context::{GpuContext, WORKGROUP_SIZE, dispatch_size};
 use super::shaders::{SCAN, SCATTER, bin_count};
@@ -95,10 +98,10 @@ pub struct BinningBuffers {
     pub num_cells: u32,
     /// Cell of each particle (max_particles).
     pub cell_of: wgpu::Buffer,
-    /// Counts, then (after the scan) the offsets of each cell's items; num_cells + 1 entries, the
-    /// last one the number of particles.
+    /// Counts, then (after the scan) the offsets of each cell's items; num_cells + 2 entries: the
+    /// grid's cells, the parking cell (`num_cells`) and the number of particles.
     pub offsets: wgpu::Buffer,
-    /// Per-cell write cursors of the scatter (num_cells).
+    /// Per-cell write cursors of the scatter (num_cells + 1, the parking cell last).
     pub cursor: wgpu::Buffer,
     /// Items grouped by cell in scatter order (max_particles).
     pub unsorted: wgpu::Buffer,
@@ -190,17 +193,17 @@ impl GpuBinning {
     pub fn buffers(&self, ctx: &GpuContext, max_particles: u32, num_cells: u32) -> BinningBuffers {
         let max_binding = ctx.device.limits().max_storage_buffer_binding_size;
         assert!(
-            (num_cells as u64 + 1) * 4 <= max_binding && max_particles as u64 * 4 <= max_binding,
+            (num_cells as u64 + 2) * 4 <= max_binding && max_particles as u64 * 4 <= max_binding,
             "binning of {max_particles} particles in {num_cells} cells exceeds one storage binding ({max_binding} bytes)"
         );
-        let offsets = zeroed(ctx, "cell offsets", num_cells as usize + 1);
-        let scan = self.scan_plan(ctx, &offsets, num_cells + 1);
+        let offsets = zeroed(ctx, "cell offsets", num_cells as usize + 2);
+        let scan = self.scan_plan(ctx, &offsets, num_cells + 2);
         BinningBuffers {
             max_particles,
             num_cells,
             cell_of: zeroed(ctx, "cell of particle", max_particles as usize),
             offsets,
-            cursor: zeroed(ctx, "cell cursor", num_cells as usize),
+            cursor: zeroed(ctx, "cell cursor", num_cells as usize + 1),
             unsorted: zeroed(ctx, "cell items unsorted", max_particles as usize),
             items: zeroed(ctx, "cell items", max_particles as usize),
             status: zeroed(ctx, "binning status", STATUS_LEN),
@@ -270,11 +273,23 @@ impl GpuBinning {
         binds: &BinningBindGroups,
         num_particles: u32,
     ) {
+        self.record_cells(encoder, bufs, binds, num_particles);
+        self.record_status(encoder, binds);
+    }
+
+    /// The cell lists alone (count, scan, scatter, sort), their status left out of the totals: the
+    /// binning a reorder needs between steps.
+    pub fn record_cells(
+        &self,
+        encoder: &mut wgpu::CommandEncoder,
+        bufs: &BinningBuffers,
+        binds: &BinningBindGroups,
+        num_particles: u32,
+    ) {
         self.record_count(encoder, bufs, binds, num_particles);
         self.record_scan(encoder, &bufs.scan);
         self.record_scatter(encoder, bufs, binds, num_particles);
         self.record_sort(encoder, bufs, binds, num_particles);
-        self.record_status(encoder, binds);
     }
 
     /// Stage 5: add the status of the binning just recorded into `status_total`.
@@ -314,7 +329,7 @@ impl GpuBinning {
         binds: &BinningBindGroups,
         num_particles: u32,
     ) {
-        encoder.copy_buffer_to_buffer(&bufs.offsets, 0, &bufs.cursor, 0, bufs.num_cells as u64 * 4);
+        encoder.copy_buffer_to_buffer(&bufs.offsets, 0, &bufs.cursor, 0, (bufs.num_cells as u64 + 1) * 4);
         let mut pass = encoder
             .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("bin scatter"), timestamp_writes: None });
         dispatch_threads(&mut pass, &self.scatter, &binds.scatter, num_particles);
@@ -331,7 +346,7 @@ impl GpuBinning {
     ) {
         let mut pass = encoder
             .begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("bin sort"), timestamp_writes: None });
-        dispatch_threads(&mut pass, &self.sort_cells, &binds.sort, bufs.num_cells);
+        dispatch_threads(&mut pass, &self.sort_cells, &binds.sort, bufs.num_cells + 1);
         dispatch_threads(&mut pass, &self.rank_large, &binds.rank, num_particles);
     }
 

@@ -136,8 +136,8 @@ pub fn max_wall_candidates(world: &World) -> u64 {
 }
 
 /// Bound on the loop passes of one batch of `lanes` contact-pass invocations (contacts.wgsl), loop
-/// by loop, from the case's limits (particles inside the domain; particles that left wait in the
-/// edge cells until the next synchronisation and add to those cells).
+/// by loop, from the case's limits (particles inside the domain; those that left wait in the
+/// parking cell, which no search visits).
 pub fn contact_pass_bound(world: &World, lanes: u64) -> LoopBound {
     let slots = world.contact_slots() as u64;
     let wall_slots = world.wall_slots() as u64;

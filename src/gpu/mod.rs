@@ -6,5 +6,6 @@ pub mod binning;
 pub mod contact_pass;
 pub mod context;
 pub mod loop_budget;
+pub mod reorder;
 pub mod shaders;
 pub mod stepper;

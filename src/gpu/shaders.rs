@@ -5,6 +5,8 @@ pub const INTEGRATE: &str = include_str!("../../shaders/integrate.wgsl");
 pub const RECORD: &str = include_str!("../../shaders/record.wgsl");
 pub const SCAN: &str = include_str!("../../shaders/scan.wgsl");
 pub const SCATTER: &str = include_str!("../../shaders/scatter.wgsl");
+pub const REORDER: &str = include_str!("../../shaders/reorder.wgsl");
+pub const INFLOW: &str = include_str!("../../shaders/inflow.wgsl");
 const BIN_COUNT_STAGE: &str = include_str!("../../shaders/bin_count.wgsl");
 const CONTACTS_STAGE: &str = include_str!("../../shaders/contacts.wgsl");
 
@@ -33,6 +35,8 @@ pub fn stages() -> Vec<(&'static str, String)> {
         ("bin_count.wgsl", bin_count()),
         ("scan.wgsl", SCAN.to_string()),
         ("scatter.wgsl", SCATTER.to_string()),
+        ("reorder.wgsl", REORDER.to_string()),
+        ("inflow.wgsl", INFLOW.to_string()),
         ("contacts.wgsl", contacts()),
     ]
 }

@@ -1,30 +1,43 @@
-//! The GPU stepper: every step on the device (kick + drift, binning, contacts, kick, recording),
-//! with the CPU stepper's case, parameters and state. The host touches the particle arrays only
-//! at synchronisations — every `numerics.reorder_interval` steps and whenever the state is asked
-//! for (output intervals) — where it removes particles that left the domain, inserts inflow,
-//! reorders the arrays by cell and hands the accumulated work and impacts to the recorders.
-
+//! The GPU stepper: every step on the device (reorder, kick + drift, inflow, binning, contacts,
+//! kick, recording), with the CPU stepper's case, parameters and state, in the CPU's order. The
+//! host reads the particle arrays back only when the state is asked for (output intervals and
+//! checkpoints): there it removes the particles that left the domain (parked on the device since),
+//! hands the accumulated work and impacts to the recorders and uploads the arrays again, in the same
+//! order. Between, the device reorders its arrays by cell every `numerics.reorder_interval` steps
+//! as the CPU does, and the host appends what the inflows owe at the steps the CPU would, placed
+//! against the particles near the inflows, which it alone reads back.
 use super::binning::{BinningBindGroups, BinningBuffers, BinningTotals, GpuBinning, RANK_MAX, SORT_MAX, TOTAL_LEN};
 use super::contact_pass::{ContactBindings, GpuContactPass};
 use super::context::{GpuContext, dispatch};
-use super::shaders::{INTEGRATE, RECORD};
-use crate::grid::{CellLists, counting_sort};
-use crate::layout::{ContactSlot, ContactSummary, SimParams, WallContactSlot};
+use super::reorder::{GpuReorder, RowGather};
+use super::shaders::{INFLOW, INTEGRATE, RECORD};
+use crate::layout::{ContactSlot, ContactSummary, InflowRegion, SimParams, WallContactSlot};
 use crate::record::{Recorder, StepWork};
 use crate::stepper::{Blowup, Clock, SimState, Stepper, StopKind, check_blowup};
 use crate::world::World;
+use crate::world::inflow::{owing, owing_region};
+use crate::world::particles::Particles;
 use anyhow::{Result, bail};
-use glam::{Vec3, Vec4};
+use bytemuck::Pod;
+use glam::{DVec3, Vec3, Vec4};
 use std::sync::Arc;
 
-/// The device copy of the state, sized for the particles present at the last synchronisation.
+/// Particles the inflow search returns without falling back to reading every position.
+const INFLOW_FOUND_CAPACITY: u32 = 16_384;
+
+/// The device copy of the state: `n` rows in use (particles parked since the last synchronisation
+/// included) of buffers for `capacity`.
 struct DeviceState {
     n: u32,
+    capacity: u32,
+    params: wgpu::Buffer,
     position: wgpu::Buffer,
     velocity: wgpu::Buffer,
     angular_velocity: wgpu::Buffer,
     force: wgpu::Buffer,
     torque: wgpu::Buffer,
+    material: wgpu::Buffer,
+    id: wgpu::Buffer,
     /// Ping-pong contact history: step k reads `[k % 2]` and writes the other.
     contacts: [wgpu::Buffer; 2],
     wall_contacts: [wgpu::Buffer; 2],
@@ -39,6 +52,12 @@ struct DeviceState {
     kick_drift: wgpu::BindGroup,
     kick: wgpu::BindGroup,
     record_binds: [wgpu::BindGroup; 2],
+    /// The reorder of every array, by the parity of the history the next step reads.
+    reorder: [Vec<RowGather>; 2],
+    inflow_region: wgpu::Buffer,
+    inflow_found_count: wgpu::Buffer,
+    inflow_found: wgpu::Buffer,
+    inflow_bind: wgpu::BindGroup,
 }
 
 pub struct GpuStepper {
@@ -54,6 +73,10 @@ pub struct GpuStepper {
     steps_since_sync: u32,
     binning: GpuBinning,
     contact_pass: GpuContactPass,
+    reorder: GpuReorder,
+    particles_in_region: wgpu::ComputePipeline,
+    /// The fewest rows the next upload allocates (doubled when the inflows outgrow the buffers).
+    min_capacity: usize,
     kick_drift: wgpu::ComputePipeline,
     kick: wgpu::ComputePipeline,
     accumulate: wgpu::ComputePipeline,
@@ -87,6 +110,9 @@ impl GpuStepper {
         Ok(GpuStepper {
             binning: GpuBinning::new(&ctx),
             contact_pass: GpuContactPass::new(&ctx, &world),
+            reorder: GpuReorder::new(&ctx),
+            particles_in_region: ctx.pipeline("inflow.wgsl", INFLOW, "particles_in_region"),
+            min_capacity: world.particle_estimate,
             kick_drift: ctx.pipeline("integrate.wgsl", INTEGRATE, "kick_drift"),
             kick: ctx.pipeline("integrate.wgsl", INTEGRATE, "kick"),
             accumulate: ctx.pipeline("record.wgsl", RECORD, "accumulate"),
@@ -105,35 +131,40 @@ impl GpuStepper {
         })
     }
 
+    /// Uploads the host's state into buffers for at least `min_capacity` particles.
     fn upload(&mut self) {
         let ctx = &self.ctx;
         let world = &*self.world;
         let p = &self.state.particles;
         let n = p.len() as u32;
+        let capacity = p.len().max(self.min_capacity).max(1);
         let (s, w) = (world.contact_slots(), world.wall_slots());
         let mut params: SimParams = world.params;
         params.num_particles = n;
         let params = ctx.uniform("params", &params);
-        let position = ctx.storage("position", &p.position);
-        let velocity = ctx.storage("velocity", &p.velocity);
-        let angular_velocity = ctx.storage("angular velocity", &p.angular_velocity);
-        let force = ctx.storage("force", &p.force);
-        let torque = ctx.storage("torque", &p.torque);
-        let material = ctx.storage("material", &p.material);
-        let id = ctx.storage("id", &p.id);
+        let rows = |label: &str, data: &[Vec4]| ctx.storage(label, &padded(data, capacity, Vec4::ZERO));
+        let position = rows("position", &p.position);
+        let velocity = rows("velocity", &p.velocity);
+        let angular_velocity = rows("angular velocity", &p.angular_velocity);
+        let force = rows("force", &p.force);
+        let torque = rows("torque", &p.torque);
+        let material = ctx.storage("material", &padded(&p.material, capacity, 0));
+        let id = ctx.storage("id", &padded(&p.id, capacity, 0));
+        let empty = vec![ContactSlot::default(); capacity * s];
         let contacts = [
-            ctx.storage("contacts a", &p.contacts),
-            ctx.storage("contacts b", &vec![ContactSlot::default(); n as usize * s]),
+            ctx.storage("contacts a", &padded(&p.contacts, capacity * s, ContactSlot::default())),
+            ctx.storage("contacts b", &empty),
         ];
+        let empty = vec![WallContactSlot::default(); capacity * w];
         let wall_contacts = [
-            ctx.storage("wall contacts a", &p.wall_contacts),
-            ctx.storage("wall contacts b", &vec![WallContactSlot::default(); n as usize * w]),
+            ctx.storage("wall contacts a", &padded(&p.wall_contacts, capacity * w, WallContactSlot::default())),
+            ctx.storage("wall contacts b", &empty),
         ];
-        let summaries = ctx.storage("summaries", &vec![ContactSummary::default(); n as usize]);
-        let work = ctx.storage("work", &vec![Vec4::ZERO; n as usize]);
-        let impacts = ctx.storage("impacts", &vec![Vec4::ZERO; n as usize]);
-        let extremes = ctx.storage("extremes", &vec![[0u32; 4]; n as usize]);
-        let binning = self.binning.buffers(ctx, n.max(1), world.grid.num_cells() as u32);
+        let summaries = ctx.storage("summaries", &vec![ContactSummary::default(); capacity]);
+        let work = rows("work", &[]);
+        let impacts = rows("impacts", &[]);
+        let extremes = ctx.storage("extremes", &vec![[0u32; 4]; capacity]);
+        let binning = self.binning.buffers(ctx, capacity as u32, world.grid.num_cells() as u32);
         let binning_binds = self.binning.bind(ctx, &binning, &params, &position);
         let contact_bind = |k: usize| {
             self.contact_pass.bind(
@@ -178,14 +209,58 @@ impl GpuStepper {
             )
         };
         let record_binds = [record_bind(0), record_bind(1)];
-        // The uniform, materials and ids live on in the bind groups that hold them.
+        // Every array a particle carries, the accumulators included: vec4 rows through one
+        // scratch buffer, the history from the half the next step reads into the other half.
+        let scratch = rows("reorder scratch", &[]);
+        let words = |bytes: usize| (bytes / 4) as u32;
+        let reorder_from = |k: usize| {
+            let order = &binning.items;
+            let mut gathers: Vec<RowGather> =
+                [&position, &velocity, &angular_velocity, &force, &torque, &work, &impacts, &extremes]
+                    .into_iter()
+                    .map(|b| self.reorder.gather(ctx, &params, order, b, &scratch, 4, true))
+                    .collect();
+            for b in [&material, &id] {
+                gathers.push(self.reorder.gather(ctx, &params, order, b, &scratch, 1, true));
+            }
+            gathers.push(self.reorder.gather(
+                ctx,
+                &params,
+                order,
+                &contacts[k],
+                &contacts[1 - k],
+                words(s * size_of::<ContactSlot>()),
+                false,
+            ));
+            gathers.push(self.reorder.gather(
+                ctx,
+                &params,
+                order,
+                &wall_contacts[k],
+                &wall_contacts[1 - k],
+                words(w * size_of::<WallContactSlot>()),
+                false,
+            ));
+            gathers
+        };
+        let reorder = [reorder_from(0), reorder_from(1)];
+        let inflow_region = ctx.uniform("inflow region", &InflowRegion::default());
+        let inflow_found_count = ctx.storage("inflow found count", &[0u32]);
+        let inflow_found = ctx.storage("inflow found", &vec![Vec4::ZERO; INFLOW_FOUND_CAPACITY as usize]);
+        let inflow_bind = ctx
+            .bind(&self.particles_in_region, &[&params, &inflow_region, &position, &inflow_found_count, &inflow_found]);
+        // The materials and ids also live on in the bind groups that hold them.
         self.device = Some(DeviceState {
             n,
+            capacity: capacity as u32,
+            params,
             position,
             velocity,
             angular_velocity,
             force,
             torque,
+            material,
+            id,
             contacts,
             wall_contacts,
             summaries,
@@ -198,26 +273,34 @@ impl GpuStepper {
             kick_drift,
             kick,
             record_binds,
+            reorder,
+            inflow_region,
+            inflow_found_count,
+            inflow_found,
+            inflow_bind,
         });
         self.parity = 0;
     }
 
-    /// Brings the device's particles back to the host, hands accumulated work to the recorder,
-    /// removes outflow, inserts inflow, reorders by cell and uploads again.
+    /// Makes the host's state current and uploads it again in the same order, without the
+    /// particles that left the domain.
     fn synchronise(&mut self) -> Result<(), Blowup> {
+        self.pull()?;
+        self.upload();
+        self.steps_since_sync = 0;
+        Ok(())
+    }
+
+    /// Brings the device's particles back to the host (when it is ahead), keeps the accumulated
+    /// work for the recorder, checks the state and removes (counting them) the particles that left
+    /// the domain.
+    fn pull(&mut self) -> Result<(), Blowup> {
         if self.device_ahead {
             let d = self.device.as_ref().expect("device state while ahead");
             let n = d.n as usize;
             let (s, w) = (self.world.contact_slots(), self.world.wall_slots());
-            let read = |e: anyhow::Error| Blowup {
-                kind: StopKind::Gpu,
-                time: self.state.time,
-                step: self.state.step,
-                what: format!("the GPU read-back failed: {e:#}"),
-                advice: "run again with --backend cpu".into(),
-                particle_id: 0,
-                position: Vec3::ZERO,
-            };
+            let (time, step) = (self.state.time, self.state.step);
+            let read = |e: anyhow::Error| read_failed(time, step, e);
             let ctx = &self.ctx;
             let p = &mut self.state.particles;
             p.position = ctx.read(&d.position, n).map_err(read)?;
@@ -225,6 +308,8 @@ impl GpuStepper {
             p.angular_velocity = ctx.read(&d.angular_velocity, n).map_err(read)?;
             p.force = ctx.read(&d.force, n).map_err(read)?;
             p.torque = ctx.read(&d.torque, n).map_err(read)?;
+            p.material = ctx.read(&d.material, n).map_err(read)?;
+            p.id = ctx.read(&d.id, n).map_err(read)?;
             p.contacts = ctx.read(&d.contacts[self.parity], n * s).map_err(read)?;
             p.wall_contacts = ctx.read(&d.wall_contacts[self.parity], n * w).map_err(read)?;
             let mut summaries: Vec<ContactSummary> = ctx.read(&d.summaries, n).map_err(read)?;
@@ -262,11 +347,79 @@ impl GpuStepper {
             check_blowup(&self.world, &self.state, &summaries)?;
         }
         self.state.remove_outflow(&self.world);
-        self.state.insert_inflow(&self.world, &mut self.warnings);
-        self.reorder_by_cell();
-        self.upload();
-        self.steps_since_sync = 0;
         Ok(())
+    }
+
+    /// Appends what the inflows owe now, placed as the CPU places them: against the particles near
+    /// the owing inflows, which alone are read back. Buffers too small for the new particles make
+    /// a synchronisation into buffers twice the size.
+    fn insert_inflow(&mut self) -> Result<(), Blowup> {
+        let world = self.world.clone();
+        let time = self.state.time;
+        let Some((lo, hi)) = owing_region(&world.inflows, &self.state.inflow, time, 2.0 * world.max_radius as f64)
+        else {
+            return Ok(());
+        };
+        let present = self.particles_in_region(lo, hi).map_err(|e| read_failed(time, self.state.step, e))?;
+        let new = self.state.take_inflow(&world, &present, &mut self.warnings);
+        if new.is_empty() {
+            return Ok(());
+        }
+        let (s, w) = (world.contact_slots(), world.wall_slots());
+        let mut rows = Particles::default();
+        for (particle, id) in &new {
+            rows.push(*particle, *id, s, w);
+        }
+        let d = self.device.as_mut().expect("uploaded");
+        if d.n as usize + new.len() > d.capacity as usize {
+            self.pull()?;
+            for (particle, id) in new {
+                self.state.particles.push(particle, id, s, w);
+            }
+            self.min_capacity = 2 * self.state.particles.len();
+            self.upload();
+            return Ok(());
+        }
+        let n = d.n as usize;
+        let queue = &self.ctx.queue;
+        write_rows(queue, &d.position, n, &rows.position);
+        write_rows(queue, &d.velocity, n, &rows.velocity);
+        write_rows(queue, &d.angular_velocity, n, &rows.angular_velocity);
+        write_rows(queue, &d.force, n, &rows.force);
+        write_rows(queue, &d.torque, n, &rows.torque);
+        write_rows(queue, &d.material, n, &rows.material);
+        write_rows(queue, &d.id, n, &rows.id);
+        write_rows(queue, &d.contacts[self.parity], n * s, &rows.contacts);
+        write_rows(queue, &d.wall_contacts[self.parity], n * w, &rows.wall_contacts);
+        let zeros = vec![Vec4::ZERO; new.len()];
+        for accumulator in [&d.work, &d.impacts, &d.extremes] {
+            write_rows(queue, accumulator, n, &zeros);
+        }
+        d.n += new.len() as u32;
+        let mut params = world.params;
+        params.num_particles = d.n;
+        queue.write_buffer(&d.params, 0, bytemuck::bytes_of(&params));
+        Ok(())
+    }
+
+    /// The centres and radii of the particles in the domain whose centre lies in the box, and
+    /// perhaps a few more (the box is widened for f32 rounding; the inflow filters exactly).
+    fn particles_in_region(&self, lo: DVec3, hi: DVec3) -> Result<Vec<Vec4>> {
+        let d = self.device.as_ref().expect("uploaded");
+        let widen = |v: DVec3, sign: f64| (v + (v.abs() * 1e-6 + DVec3::splat(1e-9)) * sign).as_vec3().to_array();
+        let region = InflowRegion { lo: widen(lo, -1.0), capacity: INFLOW_FOUND_CAPACITY, hi: widen(hi, 1.0), _pad: 0 };
+        self.ctx.queue.write_buffer(&d.inflow_region, 0, bytemuck::bytes_of(&region));
+        let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+        encoder.clear_buffer(&d.inflow_found_count, 0, None);
+        dispatch(&mut encoder, &self.particles_in_region, &d.inflow_bind, d.n);
+        self.ctx.queue.submit([encoder.finish()]);
+        let found = self.ctx.read::<u32>(&d.inflow_found_count, 1)?[0];
+        if found <= INFLOW_FOUND_CAPACITY {
+            return self.ctx.read(&d.inflow_found, found as usize);
+        }
+        // More than the buffer holds: every particle still in the domain.
+        let all: Vec<Vec4> = self.ctx.read(&d.position, d.n as usize)?;
+        Ok(all.into_iter().filter(|p| p.w > 0.0).collect())
     }
 
     /// Takes in the binning status of the `steps` steps since the last synchronisation: cells
@@ -279,7 +432,7 @@ impl GpuStepper {
             self.warnings.push(format!(
                 "GPU binning: cells of more than {SORT_MAX} particles (largest {}) were sorted by rank, which is correct \
                  but slower; such crowded cells mean many small particles next to large ones, or many particles \
-                 that left the domain waiting for removal",
+                 that left the domain since the last output, which wait in one list for their removal there",
                 binning.max_count
             ));
         }
@@ -287,7 +440,14 @@ impl GpuStepper {
             return Ok(());
         }
         let grid = &self.world.grid;
+        let parking = grid.num_cells() as u32;
         let (cell, position) = match binning.unsorted_cell {
+            Some(c) if c == parking => (
+                " (the list of particles that left the domain since the last output, which the host removes \
+                 at outputs)"
+                    .to_string(),
+                Vec3::ZERO,
+            ),
             Some(c) => {
                 let x = c % grid.dims[0];
                 let y = (c / grid.dims[0]) % grid.dims[1];
@@ -312,10 +472,9 @@ impl GpuStepper {
             ),
             advice: format!(
                 "The grid's cells are one largest diameter wide ({:.3e} m) and the smallest particles have a radius of \
-                 {:.3e} m. Narrow the size distribution, or run this case with --backend cpu; if the crowded cell is at \
-                 the domain's edge (particles that left wait there until the next removal), lower \
-                 numerics.reorder_interval (now {}).",
-                grid.cell_size, self.world.min_radius, self.world.case.numerics.reorder_interval
+                 {:.3e} m. Narrow the size distribution, or run this case with --backend cpu; if the particles that \
+                 left the domain crowd their list, write outputs more often (time.output_interval, now {} s).",
+                grid.cell_size, self.world.min_radius, self.world.case.time.output_interval
             ),
             particle_id: 0,
             position,
@@ -335,16 +494,6 @@ impl GpuStepper {
             recorder.wall_impacts_accumulated(self.state.time, count, energy);
         }
     }
-
-    /// Physical reorder of every particle array, history included, by grid cell (locality).
-    fn reorder_by_cell(&mut self) {
-        let grid = &self.world.grid;
-        let p = &mut self.state.particles;
-        let cells: Vec<u32> = p.position.iter().map(|x| grid.cell_index(x.truncate())).collect();
-        let mut lists = CellLists::default();
-        counting_sort(&cells, grid.num_cells(), &mut lists);
-        p.permute(&lists.items, self.world.contact_slots(), self.world.wall_slots());
-    }
 }
 
 impl Stepper for GpuStepper {
@@ -356,14 +505,30 @@ impl Stepper for GpuStepper {
         if let Some(blowup) = self.pending_blowup.take() {
             return Err(blowup);
         }
-        let interval = self.world.case.numerics.reorder_interval.max(1);
-        if self.device.is_none() || self.steps_since_sync >= interval {
-            self.synchronise()?;
+        if self.device.is_none() {
+            self.upload();
         }
         self.flush(recorder);
-        let d = self.device.as_ref().expect("uploaded");
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+        // The CPU's order: reorder at the same steps, kick + drift, outflow (parking, here),
+        // inflow, binning, contacts, kick.
+        let interval = self.world.case.numerics.reorder_interval as u64;
+        if interval > 0 && self.state.step % interval == 0 {
+            let d = self.device.as_ref().expect("uploaded");
+            self.binning.record_cells(&mut encoder, &d.binning, &d.binning_binds, d.n);
+            self.reorder.record(&mut encoder, &d.reorder[self.parity], d.n);
+            self.parity = 1 - self.parity;
+        }
+        let d = self.device.as_ref().expect("uploaded");
         dispatch(&mut encoder, &self.kick_drift, &d.kick_drift, d.n);
+        self.state.time += self.world.params.dt as f64;
+        self.state.step += 1;
+        if owing(&self.world.inflows, &self.state.inflow, self.state.time) {
+            self.ctx.queue.submit([encoder.finish()]);
+            self.insert_inflow()?;
+            encoder = self.ctx.device.create_command_encoder(&Default::default());
+        }
+        let d = self.device.as_ref().expect("uploaded");
         self.binning.record_bound(&mut encoder, &d.binning, &d.binning_binds, d.n);
         self.contact_pass.encode(&mut encoder, &d.contact_binds[self.parity], d.n);
         dispatch(&mut encoder, &self.kick, &d.kick, d.n);
@@ -372,8 +537,6 @@ impl Stepper for GpuStepper {
         self.parity = 1 - self.parity;
         self.device_ahead = true;
         self.steps_since_sync += 1;
-        self.state.time += self.world.params.dt as f64;
-        self.state.step += 1;
         Ok(())
     }
 
@@ -417,5 +580,31 @@ impl Stepper for GpuStepper {
              {} cell-steps above {RANK_MAX} particles left unsorted",
             b.binnings, b.max_count, b.ranked_cells, b.unsorted_cells
         )]
+    }
+}
+
+/// `data` followed by `fill` up to `len` elements (buffers sized for more particles than present).
+fn padded<T: Pod>(data: &[T], len: usize, fill: T) -> Vec<T> {
+    let mut v = Vec::with_capacity(len.max(data.len()));
+    v.extend_from_slice(data);
+    v.resize(len.max(data.len()), fill);
+    v
+}
+
+/// Writes `rows` into a buffer of `T` from element `first` on (queued before the next submission).
+fn write_rows<T: Pod>(queue: &wgpu::Queue, buffer: &wgpu::Buffer, first: usize, rows: &[T]) {
+    queue.write_buffer(buffer, (first * size_of::<T>()) as u64, bytemuck::cast_slice(rows));
+}
+
+/// The stop of a run whose read-back from the device failed.
+fn read_failed(time: f64, step: u64, e: anyhow::Error) -> Blowup {
+    Blowup {
+        kind: StopKind::Gpu,
+        time,
+        step,
+        what: format!("the GPU read-back failed: {e:#}"),
+        advice: "run again with --backend cpu".into(),
+        particle_id: 0,
+        position: Vec3::ZERO,
     }
 }

@@ -2,9 +2,9 @@
 //! and the fills that place the initial bed.
 
 use super::ParticleKind;
-use super::particles::{NewParticle, Particles};
+use super::particles::NewParticle;
 use super::sizes::Rng;
-use glam::{DVec3, IVec3, Vec3};
+use glam::{DVec3, IVec3, Vec3, Vec4};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 
@@ -157,10 +157,10 @@ impl OverlapIndex {
         false
     }
 
-    /// Indexes the existing particles inside a box.
-    pub fn from_particles(particles: &Particles, cell: f64, lo: DVec3, hi: DVec3) -> Self {
+    /// Indexes the particles (centre and radius) whose centre lies inside a box.
+    pub fn from_positions(positions: &[Vec4], cell: f64, lo: DVec3, hi: DVec3) -> Self {
         let mut index = OverlapIndex::new(cell);
-        for p in &particles.position {
+        for p in positions {
             let c = p.truncate().as_dvec3();
             if c.cmpge(lo).all() && c.cmple(hi).all() {
                 index.insert(c, p.w as f64);
@@ -173,13 +173,35 @@ impl OverlapIndex {
 /// Attempts per particle before an inflow gives up for this step.
 const PLACEMENT_ATTEMPTS: usize = 30;
 
+/// Whether any inflow has something to insert at `time` (what `feed` would try to place).
+pub fn owing(sources: &[InflowSource], progress: &[InflowProgress], time: f64) -> bool {
+    sources.iter().zip(progress).any(|(source, prog)| time >= source.start && source.behind(prog, time))
+}
+
+/// The box around which `feed` looks for particles at `time`: the union of the owing inflows'
+/// regions grown by `max_diameter` (`None` when none owes).
+pub fn owing_region(
+    sources: &[InflowSource],
+    progress: &[InflowProgress],
+    time: f64,
+    max_diameter: f64,
+) -> Option<(DVec3, DVec3)> {
+    sources
+        .iter()
+        .zip(progress)
+        .filter(|(source, prog)| time >= source.start && source.behind(prog, time))
+        .map(|(source, _)| source.aabb(max_diameter))
+        .reduce(|(lo, hi), (l, h)| (lo.min(l), hi.max(h)))
+}
+
 /// Inserts what each inflow owes at `time` and returns the new particles; pushes a warning the
-/// first time an inflow falls more than 10 % behind its rate.
+/// first time an inflow falls more than 10 % behind its rate. `existing` holds the centres and
+/// radii of the particles present, at least of those in `owing_region`.
 pub fn feed(
     sources: &[InflowSource],
     progress: &mut [InflowProgress],
     kinds: &[ParticleKind],
-    existing: &Particles,
+    existing: &[Vec4],
     time: f64,
     max_diameter: f64,
     warnings: &mut Vec<String>,
@@ -190,7 +212,7 @@ pub fn feed(
             continue;
         }
         let (lo, hi) = source.aabb(max_diameter);
-        let mut overlap = OverlapIndex::from_particles(existing, max_diameter, lo, hi);
+        let mut overlap = OverlapIndex::from_positions(existing, max_diameter, lo, hi);
         let kind = &kinds[source.kind];
         while source.behind(prog, time) {
             let mut rng = prog.rng;
