@@ -99,6 +99,17 @@ struct ContactSummary {
     _pad: array<u32, 3>,
 }
 
+struct ImpactEvent {
+    velocity: vec3<f32>,
+    particle_id: u32,
+    point: vec3<f32>,
+    primitive: u32,
+    normal: vec3<f32>,
+    mass: f32,
+    step: u32,
+    _pad: array<u32, 3>,
+}
+
 struct InflowRegion {
     lo: vec3<f32>,
     capacity: u32,

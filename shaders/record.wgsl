@@ -4,6 +4,10 @@
 // contact, as `WallImpact::kinetic_energy`), and the extremes the CPU checks every step: slot
 // overflows and the deepest overlap with its partner, so that nothing between two host
 // synchronisations goes unseen. The host sums the particles in f64.
+// Each impact is also appended to `impact_log` (the one atomic here: a counter, so the slots are
+// the hardware's order; the host sorts the events), with what `CpuStepper::report` hands the
+// recorders: velocity relative to the surface, point, normal from the centre, mass, particle and
+// primitive. A log that is full still counts every impact in `impact_count` and in `impacts`.
 
 @group(0) @binding(0) var<uniform> params: SimParams;
 @group(0) @binding(1) var<storage, read> summaries: array<ContactSummary>;
@@ -15,6 +19,17 @@
 // Per particle since the last synchronisation: particle and wall slot overflows, the largest
 // overlap ratio (f32 bits) and its partner (`ContactSummary::max_overlap_partner`).
 @group(0) @binding(7) var<storage, read_write> extremes: array<vec4<u32>>;
+@group(0) @binding(8) var<storage, read> position: array<vec4<f32>>;
+@group(0) @binding(9) var<storage, read> id: array<u32>;
+@group(0) @binding(10) var<storage, read_write> impact_count: array<atomic<u32>>;
+@group(0) @binding(11) var<storage, read_write> impact_log: array<ImpactEvent>;
+
+// glam's `normalize_or_zero`, as the CPU computes the impact normal: d times 1 / |d|, zero when
+// that is not finite and positive.
+fn normalize_or_zero(d: vec3<f32>) -> vec3<f32> {
+    let rcp = 1.0 / sqrt(dot(d, d));
+    return select(vec3<f32>(0.0), d * rcp, rcp > 0.0 && rcp < bitcast<f32>(0x7f800000u));
+}
 
 @compute @workgroup_size(64)
 fn accumulate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
@@ -43,6 +58,12 @@ fn accumulate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
             let surface = prim.surface_velocity + cross(prim.angular_velocity, slot.point - prim.a);
             let v = velocity[i].xyz - surface;
             impacts[i] += vec4<f32>(1.0, 0.5 * velocity[i].w * dot(v, v), 0.0, 0.0);
+            let e = atomicAdd(&impact_count[0], 1u);
+            if e < arrayLength(&impact_log) {
+                let normal = normalize_or_zero(slot.point - position[i].xyz);
+                impact_log[e] = ImpactEvent(v, id[i], slot.point, slot.primitive, normal, velocity[i].w, params.step,
+                                            array<u32, 3>(0u, 0u, 0u));
+            }
         }
     }
 }

@@ -48,6 +48,8 @@ pub struct SimParams {
     pub contact_slots: u32,
     /// Contact slots per particle for wall history.
     pub wall_slots: u32,
+    /// GPU: steps since the device state was uploaded, this one included (numbers the impact
+    /// log's events); unused on the CPU.
     pub step: u32,
 }
 
@@ -207,6 +209,24 @@ pub struct ContactSummary {
     /// Contacts that found no free history slot this step (particle-particle, wall).
     pub contact_overflow: u32,
     pub wall_overflow: u32,
+    pub _pad: [u32; 3],
+}
+
+/// A new particle-wall contact as the GPU logs it for the recorders (shaders/record.wgsl): what
+/// `record::WallImpact` holds, but the wall, which the host looks up. Mirrors `ImpactEvent`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct ImpactEvent {
+    /// Particle velocity relative to the wall surface at the contact [m/s].
+    pub velocity: [f32; 3],
+    pub particle_id: u32,
+    pub point: [f32; 3],
+    pub primitive: u32,
+    /// Unit normal from the particle centre to the contact point.
+    pub normal: [f32; 3],
+    pub mass: f32,
+    /// `SimParams::step` of the step that found the contact.
+    pub step: u32,
     pub _pad: [u32; 3],
 }
 

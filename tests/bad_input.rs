@@ -906,4 +906,11 @@ fn numerics_fields_are_checked() {
         "give a value >= 0",
     );
     expect_accepted("neighbour_skin_zero", with(base_case(), "/numerics", json!({ "neighbour_skin": 0.0 })));
+    expect_rejected(
+        "gpu_impact_log_zero",
+        with(base_case(), "/numerics", json!({ "gpu_impact_log": 0 })),
+        "field `numerics.gpu_impact_log`",
+        "is 0",
+        "give the wall impacts the GPU may log between outputs",
+    );
 }

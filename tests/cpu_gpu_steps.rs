@@ -8,7 +8,7 @@ mod support;
 use glam::Vec3;
 use granflow::gpu::context::GpuContext;
 use granflow::gpu::stepper::GpuStepper;
-use granflow::record::Totals;
+use granflow::record::{Fanout, ImpactLog, Totals};
 use granflow::stepper::{SimState, Stepper};
 use granflow::world::sizes::Rng;
 use serde_json::json;
@@ -22,10 +22,10 @@ fn setup(
     setup_with(moisture, None)
 }
 
-/// `setup` with `contact_slots` history slots per particle (None: the default).
+/// `setup` with the given `numerics` (None: the defaults).
 fn setup_with(
     moisture: Option<serde_json::Value>,
-    contact_slots: Option<u32>,
+    numerics: Option<serde_json::Value>,
 ) -> (std::sync::Arc<granflow::world::World>, Vec<granflow::world::particles::NewParticle>) {
     let stl = flat_mesh_stl("gpu-steps", -0.05, -0.05, 0.1, 0.0, 6);
     let plane = |name: &str, point: [f64; 3], normal: [f64; 3]| json!({"name": name, "material": "w", "shape": {"type": "plane", "point": point, "normal": normal}});
@@ -42,8 +42,8 @@ fn setup_with(
     if let Some(m) = moisture {
         case["materials"]["m"]["moisture"] = m;
     }
-    if let Some(slots) = contact_slots {
-        case["numerics"] = json!({"contact_slots": slots});
+    if let Some(numerics) = numerics {
+        case["numerics"] = numerics;
     }
     let world = world(&case);
     let mut rng = Rng::new(8);
@@ -78,12 +78,40 @@ fn by_id(state: &SimState) -> Vec<Vec3> {
 }
 
 fn run(stepper: &mut dyn Stepper, steps: usize) -> Totals {
-    let mut totals = Totals::default();
+    run_logged(stepper, steps).0
+}
+
+/// `run`, with every impact the stepper reports one by one.
+fn run_logged(stepper: &mut dyn Stepper, steps: usize) -> (Totals, ImpactLog) {
+    let (mut totals, mut log) = (Totals::default(), ImpactLog::default());
     for _ in 0..steps {
-        stepper.step(&mut totals).expect("no blow-up");
+        stepper.step(&mut Fanout(vec![&mut totals, &mut log])).expect("no blow-up");
     }
-    stepper.report_pending(&mut totals);
-    totals
+    stepper.report_pending(&mut Fanout(vec![&mut totals, &mut log]));
+    (totals, log)
+}
+
+/// The GPU reports the CPU's impacts (sorted the same way): same steps, particles, primitives and
+/// masses, and velocity, point and normal within `tolerance` (m/s, m, 1).
+fn assert_same_impacts(cpu: &ImpactLog, gpu: &ImpactLog, tolerance: f32) -> usize {
+    let sorted = |log: &ImpactLog| {
+        let mut v = log.0.clone();
+        v.sort_by(|a, b| {
+            (a.0, a.1.particle_id, a.1.primitive).partial_cmp(&(b.0, b.1.particle_id, b.1.primitive)).unwrap()
+        });
+        v
+    };
+    let (c, g) = (sorted(cpu), sorted(gpu));
+    assert_eq!(c.len(), g.len(), "impact count");
+    let mut worst = 0.0f32;
+    for ((tc, a), (tg, b)) in c.iter().zip(&g) {
+        assert_eq!((tc, a.particle_id, a.primitive, a.wall, a.mass), (tg, b.particle_id, b.primitive, b.wall, b.mass));
+        worst =
+            worst.max(a.velocity.distance(b.velocity)).max(a.point.distance(b.point)).max(a.normal.distance(b.normal));
+    }
+    println!("{} impacts on both, largest difference of velocity, point or normal {worst:.2e}", c.len());
+    assert!(worst <= tolerance, "{worst} > {tolerance}");
+    c.len()
 }
 
 #[test]
@@ -91,9 +119,9 @@ fn trajectories_agree_with_the_cpu_and_gpu_runs_repeat_exactly() {
     let Some(ctx) = gpu_or_skip() else { return };
     let (world, particles) = setup(None);
     let mut cpu = granflow::cpu::CpuStepper::new(world.clone(), initial(&world, &particles), 2);
-    let cpu_totals = run(&mut cpu, 500);
+    let (cpu_totals, cpu_log) = run_logged(&mut cpu, 500);
     let mut gpu = GpuStepper::new(ctx, world.clone(), initial(&world, &particles)).unwrap();
-    let gpu_totals = run(&mut gpu, 500);
+    let (gpu_totals, gpu_log) = run_logged(&mut gpu, 500);
     let (c, g) = (by_id(cpu.state()), by_id(gpu.state()));
     let worst = c.iter().zip(&g).map(|(a, b)| a.distance(*b)).fold(0.0f32, f32::max);
     let tolerance = 1e-3 * world.min_radius;
@@ -110,6 +138,25 @@ fn trajectories_agree_with_the_cpu_and_gpu_runs_repeat_exactly() {
         "contacts must happen for the check to mean something"
     );
     assert!(rel(gpu_totals.dissipated(), cpu_totals.dissipated()) < 1e-3);
+    // Each impact, one by one, as the energy maps will read them.
+    assert_eq!(assert_same_impacts(&cpu_log, &gpu_log, 1e-5), cpu_totals.impacts as usize);
+    assert!(rel(gpu_totals.impact_energy, cpu_totals.impact_energy) < 1e-5);
+    // With a log of 5 impacts: 5 reported one by one (which ones is the hardware's order), the
+    // rest as a count and an energy, so the totals are the same; the run warns once.
+    let (small_log, _) = setup_with(None, Some(json!({"gpu_impact_log": 5})));
+    let ctx = GpuContext::new().unwrap().unwrap();
+    let mut logging = GpuStepper::new(ctx, small_log.clone(), initial(&small_log, &particles)).unwrap();
+    let (totals, log) = run_logged(&mut logging, 500);
+    let warnings = logging.take_warnings();
+    println!(
+        "log of 5: {} logged, totals {} impacts, {:.6e} J; {warnings:?}",
+        log.0.len(),
+        totals.impacts,
+        totals.impact_energy
+    );
+    assert_eq!((log.0.len(), totals.impacts), (5, cpu_totals.impacts));
+    assert!(rel(totals.impact_energy, cpu_totals.impact_energy) < 1e-5);
+    assert!(warnings.len() == 1 && warnings[0].contains("numerics.gpu_impact_log"), "{warnings:?}");
     // The same case again on the GPU: bit for bit.
     let ctx = GpuContext::new().unwrap().unwrap();
     let mut again = GpuStepper::new(ctx, world.clone(), initial(&world, &particles)).unwrap();
@@ -153,7 +200,7 @@ fn moist_trajectories_agree_with_the_cpu() {
 #[test]
 fn slot_overflows_are_counted_every_step_on_the_gpu() {
     let Some(ctx) = gpu_or_skip() else { return };
-    let (world, particles) = setup_with(None, Some(1));
+    let (world, particles) = setup_with(None, Some(json!({"contact_slots": 1})));
     let mut cpu = granflow::cpu::CpuStepper::new(world.clone(), initial(&world, &particles), 2);
     run(&mut cpu, 500);
     let mut gpu = GpuStepper::new(ctx, world.clone(), initial(&world, &particles)).unwrap();
@@ -206,9 +253,9 @@ fn inflow_outflow_and_reorders_follow_the_cpu_and_reading_the_state_changes_noth
     };
     let steps = 700;
     let mut cpu = granflow::cpu::CpuStepper::new(world.clone(), initial(&world, &particles), 2);
-    run(&mut cpu, steps);
+    let (_, cpu_log) = run_logged(&mut cpu, steps);
     let mut gpu = GpuStepper::new(ctx, world.clone(), initial(&world, &particles)).unwrap();
-    run(&mut gpu, steps);
+    let (_, gpu_log) = run_logged(&mut gpu, steps);
     let (c, g) = (cpu.state().clone(), gpu.state().clone());
     let worst = c
         .particles
@@ -234,6 +281,7 @@ fn inflow_outflow_and_reorders_follow_the_cpu_and_reading_the_state_changes_noth
     assert_eq!(g.particles.id, c.particles.id, "the same particles in the same order");
     assert!(worst <= tolerance);
     assert!(rel(g.outflow.total_mass(), c.outflow.total_mass()) < 1e-12);
+    assert!(assert_same_impacts(&cpu_log, &gpu_log, 1e-5) > 10, "spheres hit the side walls");
     // Read every 37 steps, and in buffers sized for 2,010 particles, which the inflow outgrows (a
     // read-back and an upload into buffers twice the size): the same run to the bit.
     case["numerics"]["max_particles"] = json!(2010);

@@ -424,6 +424,9 @@ pub struct Numerics {
     /// Skin of the CPU stepper's Verlet neighbour list [m]; default 0.2 × the smallest diameter.
     #[serde(default)]
     pub neighbour_skin: Option<f64>,
+    /// Wall impacts the GPU stepper logs one by one between outputs.
+    #[serde(default = "default_gpu_impact_log")]
+    pub gpu_impact_log: u32,
 }
 
 fn default_reorder_interval() -> u32 {
@@ -431,6 +434,9 @@ fn default_reorder_interval() -> u32 {
 }
 fn default_grid_memory() -> u64 {
     2 << 30
+}
+fn default_gpu_impact_log() -> u32 {
+    1 << 18
 }
 
 impl Default for Numerics {
@@ -441,6 +447,7 @@ impl Default for Numerics {
             max_particles: None,
             max_grid_memory: default_grid_memory(),
             neighbour_skin: None,
+            gpu_impact_log: default_gpu_impact_log(),
         }
     }
 }

@@ -417,6 +417,13 @@ pub fn validate(case: &Case, file: &str) -> Result<(), InputError> {
     if let Some(skin) = case.numerics.neighbour_skin {
         c.non_negative("numerics.neighbour_skin", skin)?;
     }
+    if case.numerics.gpu_impact_log == 0 {
+        return Err(c.fail(
+            "numerics.gpu_impact_log",
+            "is 0",
+            "give the wall impacts the GPU may log between outputs (262144 is the default, 64 bytes each)",
+        ));
+    }
     for (i, wall) in case.walls.iter().enumerate() {
         let f = format!("walls[{i}]");
         if !case.wall_materials.contains_key(&wall.material) {

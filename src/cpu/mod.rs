@@ -224,7 +224,7 @@ impl CpuStepper {
         };
         // Reorder at the same steps as the GPU stepper does on the device, so both sum in one order.
         let interval = self.world.case.numerics.reorder_interval as u64;
-        if interval > 0 && self.state.step % interval == 0 {
+        if interval > 0 && self.state.step.is_multiple_of(interval) {
             self.reorder();
         }
         lap(&mut self.timings.neighbours);

@@ -11,8 +11,8 @@ use super::contact_pass::{ContactBindings, GpuContactPass};
 use super::context::{GpuContext, dispatch};
 use super::reorder::{GpuReorder, RowGather};
 use super::shaders::{INFLOW, INTEGRATE, RECORD};
-use crate::layout::{ContactSlot, ContactSummary, InflowRegion, SimParams, WallContactSlot};
-use crate::record::{Recorder, StepWork};
+use crate::layout::{ContactSlot, ContactSummary, ImpactEvent, InflowRegion, SimParams, WallContactSlot};
+use crate::record::{Recorder, StepWork, WallImpact};
 use crate::stepper::{Blowup, Clock, SimState, Stepper, StopKind, check_blowup};
 use crate::world::World;
 use crate::world::inflow::{owing, owing_region};
@@ -24,6 +24,16 @@ use std::sync::Arc;
 
 /// Particles the inflow search returns without falling back to reading every position.
 const INFLOW_FOUND_CAPACITY: u32 = 16_384;
+
+/// What was read back from the device and not yet handed to a recorder.
+#[derive(Default)]
+struct Unreported {
+    work: StepWork,
+    /// The logged impacts with the time of their step, in (step, particle id, primitive) order.
+    impacts: Vec<(f64, WallImpact)>,
+    /// Impacts beyond the log's capacity: their number and kinetic energy [J].
+    unlogged: (u64, f64),
+}
 
 /// The device copy of the state: `n` rows in use (particles parked since the last synchronisation
 /// included) of buffers for `capacity`.
@@ -46,6 +56,8 @@ struct DeviceState {
     impacts: wgpu::Buffer,
     /// Slot overflows and the deepest overlap per particle since the last synchronisation.
     extremes: wgpu::Buffer,
+    impact_count: wgpu::Buffer,
+    impact_log: wgpu::Buffer,
     binning: BinningBuffers,
     binning_binds: BinningBindGroups,
     contact_binds: [wgpu::BindGroup; 2],
@@ -81,8 +93,11 @@ pub struct GpuStepper {
     kick: wgpu::ComputePipeline,
     accumulate: wgpu::ComputePipeline,
     warnings: Vec<String>,
-    /// Work and impacts read back from the device, not yet handed to a recorder.
-    unreported: (StepWork, u64, f64),
+    unreported: Unreported,
+    /// The time of each step since the upload (`SimParams::step` - 1 indexes it).
+    step_times: Vec<f64>,
+    /// Whether the warning about a full impact log was given.
+    warned_log_full: bool,
     /// A blow-up found at a synchronisation without a step to return it from.
     pending_blowup: Option<Blowup>,
     /// What the binnings of every step so far found (read back at synchronisations).
@@ -124,7 +139,9 @@ impl GpuStepper {
             parity: 0,
             steps_since_sync: 0,
             warnings: Vec::new(),
-            unreported: (StepWork::default(), 0, 0.0),
+            unreported: Unreported::default(),
+            step_times: Vec::new(),
+            warned_log_full: false,
             pending_blowup: None,
             binning_totals: BinningTotals::default(),
             warned_ranked: false,
@@ -164,6 +181,9 @@ impl GpuStepper {
         let work = rows("work", &[]);
         let impacts = rows("impacts", &[]);
         let extremes = ctx.storage("extremes", &vec![[0u32; 4]; capacity]);
+        let impact_count = ctx.storage("impact count", &[0u32]);
+        let impact_log =
+            ctx.storage("impact log", &vec![ImpactEvent::default(); world.case.numerics.gpu_impact_log as usize]);
         let binning = self.binning.buffers(ctx, capacity as u32, world.grid.num_cells() as u32);
         let binning_binds = self.binning.bind(ctx, &binning, &params, &position);
         let contact_bind = |k: usize| {
@@ -205,6 +225,10 @@ impl GpuStepper {
                     &work,
                     &impacts,
                     &extremes,
+                    &position,
+                    &id,
+                    &impact_count,
+                    &impact_log,
                 ],
             )
         };
@@ -267,6 +291,8 @@ impl GpuStepper {
             work,
             impacts,
             extremes,
+            impact_count,
+            impact_log,
             binning,
             binning_binds,
             contact_binds,
@@ -280,6 +306,8 @@ impl GpuStepper {
             inflow_bind,
         });
         self.parity = 0;
+        self.steps_since_sync = 0;
+        self.step_times.clear();
     }
 
     /// Makes the host's state current and uploads it again in the same order, without the
@@ -287,7 +315,6 @@ impl GpuStepper {
     fn synchronise(&mut self) -> Result<(), Blowup> {
         self.pull()?;
         self.upload();
-        self.steps_since_sync = 0;
         Ok(())
     }
 
@@ -326,15 +353,41 @@ impl GpuStepper {
             let impacts: Vec<Vec4> = ctx.read(&d.impacts, n).map_err(read)?;
             let binning =
                 BinningTotals::from_words(&ctx.read::<u32>(&d.binning.status_total, TOTAL_LEN).map_err(read)?);
-            let (step_work, count, energy) = &mut self.unreported;
+            let logged = ctx.read::<u32>(&d.impact_count, 1).map_err(read)?[0] as usize;
+            let capacity = self.world.case.numerics.gpu_impact_log as usize;
+            let mut events: Vec<ImpactEvent> = ctx.read(&d.impact_log, logged.min(capacity)).map_err(read)?;
+            events.sort_unstable_by_key(|e| (e.step, e.particle_id, e.primitive));
+            let u = &mut self.unreported;
             for w in &work {
-                step_work.particle_damping += w.x as f64;
-                step_work.particle_sliding += w.y as f64;
-                step_work.wall_damping += w.z as f64;
-                step_work.wall_sliding += w.w as f64;
+                u.work.particle_damping += w.x as f64;
+                u.work.particle_sliding += w.y as f64;
+                u.work.wall_damping += w.z as f64;
+                u.work.wall_sliding += w.w as f64;
             }
-            *count += impacts.iter().map(|v| v.x as f64).sum::<f64>().round() as u64;
-            *energy += impacts.iter().map(|v| v.y as f64).sum::<f64>();
+            let primitives = &self.world.walls.primitives;
+            let logged_energy: f64 = events
+                .iter()
+                .map(|e| {
+                    let impact = WallImpact::from_event(e, primitives[e.primitive as usize].wall);
+                    u.impacts.push((self.step_times[e.step as usize - 1], impact));
+                    impact.kinetic_energy() as f64
+                })
+                .sum();
+            let count = impacts.iter().map(|v| v.x as f64).sum::<f64>().round() as u64;
+            let energy = impacts.iter().map(|v| v.y as f64).sum::<f64>();
+            if count > events.len() as u64 {
+                u.unlogged.0 += count - events.len() as u64;
+                u.unlogged.1 += energy - logged_energy;
+                if !self.warned_log_full {
+                    self.warned_log_full = true;
+                    self.warnings.push(format!(
+                        "the GPU logs at most {capacity} wall impacts between outputs and {count} happened by \
+                         t = {time:.4} s: the totals hold all of them, but the impacts beyond the log reach no \
+                         recorder one by one; write outputs more often (time.output_interval) or raise \
+                         numerics.gpu_impact_log"
+                    ));
+                }
+            }
             // Parked particles keep their radius negated; restore it before they are counted.
             for x in p.position.iter_mut() {
                 x.w = x.w.abs();
@@ -395,10 +448,8 @@ impl GpuStepper {
         for accumulator in [&d.work, &d.impacts, &d.extremes] {
             write_rows(queue, accumulator, n, &zeros);
         }
+        // The step writes the parameters with the new count before its binning.
         d.n += new.len() as u32;
-        let mut params = world.params;
-        params.num_particles = d.n;
-        queue.write_buffer(&d.params, 0, bytemuck::bytes_of(&params));
         Ok(())
     }
 
@@ -488,10 +539,15 @@ impl GpuStepper {
 
     /// Hands the work and impacts read back so far to the recorder.
     fn flush(&mut self, recorder: &mut dyn Recorder) {
-        if self.unreported.1 > 0 || self.unreported.0.total() != 0.0 {
-            let (work, count, energy) = std::mem::replace(&mut self.unreported, (StepWork::default(), 0, 0.0));
-            recorder.step_work(self.state.time, &work);
-            recorder.wall_impacts_accumulated(self.state.time, count, energy);
+        let u = std::mem::take(&mut self.unreported);
+        for (time, impact) in &u.impacts {
+            recorder.wall_impact(*time, impact);
+        }
+        if u.unlogged.0 > 0 {
+            recorder.wall_impacts_accumulated(self.state.time, u.unlogged.0, u.unlogged.1);
+        }
+        if u.work.total() != 0.0 {
+            recorder.step_work(self.state.time, &u.work);
         }
     }
 }
@@ -513,7 +569,7 @@ impl Stepper for GpuStepper {
         // The CPU's order: reorder at the same steps, kick + drift, outflow (parking, here),
         // inflow, binning, contacts, kick.
         let interval = self.world.case.numerics.reorder_interval as u64;
-        if interval > 0 && self.state.step % interval == 0 {
+        if interval > 0 && self.state.step.is_multiple_of(interval) {
             let d = self.device.as_ref().expect("uploaded");
             self.binning.record_cells(&mut encoder, &d.binning, &d.binning_binds, d.n);
             self.reorder.record(&mut encoder, &d.reorder[self.parity], d.n);
@@ -528,7 +584,12 @@ impl Stepper for GpuStepper {
             self.insert_inflow()?;
             encoder = self.ctx.device.create_command_encoder(&Default::default());
         }
+        self.step_times.push(self.state.time);
         let d = self.device.as_ref().expect("uploaded");
+        let mut params = self.world.params;
+        params.num_particles = d.n;
+        params.step = self.step_times.len() as u32;
+        self.ctx.queue.write_buffer(&d.params, 0, bytemuck::bytes_of(&params));
         self.binning.record_bound(&mut encoder, &d.binning, &d.binning_binds, d.n);
         self.contact_pass.encode(&mut encoder, &d.contact_binds[self.parity], d.n);
         dispatch(&mut encoder, &self.kick, &d.kick, d.n);

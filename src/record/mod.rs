@@ -2,7 +2,7 @@
 //! new particle-wall contact (an impact) and the work done in contacts each step. Energy maps,
 //! microphones and sensors build on this seam.
 
-use crate::layout::ContactSummary;
+use crate::layout::{ContactSummary, ImpactEvent};
 use glam::Vec3;
 
 /// A particle's first touch of a wall primitive.
@@ -21,6 +21,19 @@ pub struct WallImpact {
 }
 
 impl WallImpact {
+    /// An impact the GPU logged, on a primitive of `wall`.
+    pub fn from_event(e: &ImpactEvent, wall: u32) -> Self {
+        WallImpact {
+            particle_id: e.particle_id,
+            mass: e.mass,
+            velocity: e.velocity.into(),
+            point: e.point.into(),
+            normal: e.normal.into(),
+            primitive: e.primitive,
+            wall,
+        }
+    }
+
     /// Kinetic energy of the impact, ½ m |v|² [J].
     pub fn kinetic_energy(&self) -> f32 {
         0.5 * self.mass * self.velocity.length_squared()
@@ -60,9 +73,11 @@ impl StepWork {
 
 /// `Send` so a stepper can call it from its worker threads.
 pub trait Recorder: Send {
-    /// One new wall contact (the CPU stepper reports each).
+    /// One new wall contact (both steppers report each; the GPU at its read-backs, in the order
+    /// of step, particle id and primitive).
     fn wall_impact(&mut self, time: f64, impact: &WallImpact);
-    /// Impacts accumulated on the GPU since the last report: their number and kinetic energy [J].
+    /// Impacts the GPU counted but could not log one by one (its log was full): their number and
+    /// kinetic energy [J].
     fn wall_impacts_accumulated(&mut self, time: f64, count: u64, kinetic_energy: f64);
     /// Contact work since the last report (one step on the CPU, several on the GPU).
     fn step_work(&mut self, time: f64, work: &StepWork);
@@ -127,8 +142,7 @@ impl Recorder for Fanout<'_> {
     }
 }
 
-/// Keeps every impact the CPU stepper reports (tests and short runs; the GPU stepper reports
-/// accumulated totals only).
+/// Keeps every impact a stepper reports one by one (tests and short runs).
 #[derive(Default, Debug)]
 pub struct ImpactLog(pub Vec<(f64, WallImpact)>);
 
