@@ -23,6 +23,16 @@
 @group(0) @binding(9) var<storage, read> id: array<u32>;
 @group(0) @binding(10) var<storage, read_write> impact_count: array<atomic<u32>>;
 @group(0) @binding(11) var<storage, read_write> impact_log: array<ImpactEvent>;
+// Raised, and kept until the host uploads again, when a particle is no longer physical as
+// `check_blowup` judges it: an overlap beyond BLOWUP_OVERLAP of the smaller radius, or a position
+// or velocity not finite. The host watches it without waiting (`GpuStepper::watch_alarm`).
+@group(0) @binding(12) var<storage, read_write> alarm: array<atomic<u32>>;
+
+// Neither infinite nor NaN, from the bits (WGSL lets compilers assume floats are finite).
+fn all_finite(v: vec4<f32>) -> bool {
+    let exponent = vec4<u32>(0x7f800000u);
+    return all((bitcast<vec4<u32>>(v) & exponent) != exponent);
+}
 
 // glam's `normalize_or_zero`, as the CPU computes the impact normal: d times 1 / |d|, zero when
 // that is not finite and positive.
@@ -47,6 +57,9 @@ fn accumulate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
         e.w = s.max_overlap_partner;
     }
     extremes[i] = e;
+    if s.max_overlap_ratio > BLOWUP_OVERLAP || !all_finite(position[i]) || !all_finite(velocity[i]) {
+        atomicOr(&alarm[0], 1u);
+    }
     let row = i * params.wall_slots;
     for (var k = 0u; k < params.wall_slots; k += 1u) {
         let slot = wall_contacts[row + k];

@@ -319,3 +319,36 @@ fn same_particles(a: &granflow::world::particles::Particles, b: &granflow::world
         == (&b.position, &b.velocity, &b.angular_velocity, &b.force, &b.torque, &b.material, &b.id)
         && rows(a) == rows(b)
 }
+
+/// A run that blows up stops on the GPU within a few steps of the CPU, without waiting for an
+/// output: beads resting on a floor of k = 5 N/m sink past 5 % of their radius under gravity. The
+/// GPU raises an alarm on the device, which the host watches without waiting.
+#[test]
+fn a_blow_up_stops_the_gpu_within_a_few_steps_of_the_cpu() {
+    let Some(ctx) = gpu_or_skip() else { return };
+    let world = world(&base_case(linear_material(5.0, 0.5, 0.3, 0.0), [0.0, 0.0, -9.81], floor_plane(), 0.002));
+    let particles: Vec<_> =
+        (0..20).map(|k| sphere(Vec3::new(0.02 * k as f32 - 0.04, 0.0, 0.005), 0.005, Vec3::ZERO)).collect();
+    let stop = |stepper: &mut dyn Stepper| {
+        let mut totals = Totals::default();
+        for _ in 0..100_000 {
+            if let Err(blowup) = stepper.step(&mut totals) {
+                return blowup;
+            }
+        }
+        panic!("no blow-up in 100,000 steps");
+    };
+    let mut cpu = granflow::cpu::CpuStepper::new(world.clone(), initial(&world, &particles), 1);
+    let on_cpu = stop(&mut cpu);
+    let mut gpu = GpuStepper::new(ctx, world.clone(), initial(&world, &particles)).unwrap();
+    let on_gpu = stop(&mut gpu);
+    println!(
+        "blow-up found at step {} on the CPU, {} on the GPU ({} steps between outputs)\n{on_gpu}",
+        on_cpu.step,
+        on_gpu.step,
+        (world.case.time.output_interval / world.params.dt as f64) as u64
+    );
+    assert_eq!((on_cpu.kind, on_gpu.kind), (granflow::stepper::StopKind::BlewUp, granflow::stepper::StopKind::BlewUp));
+    assert!(on_gpu.step >= on_cpu.step && on_gpu.step <= on_cpu.step + 10, "{} vs {}", on_gpu.step, on_cpu.step);
+    assert!(on_gpu.to_string().contains("overlaps wall `floor`"), "{on_gpu}");
+}

@@ -125,6 +125,11 @@ fn wgsl_constants_match() {
     assert_eq!(value("FEATURE_VERTEX"), FEATURE_VERTEX);
     assert_eq!(value("WALL_PARTNER"), WALL_PARTNER);
     assert_eq!(value("WORKGROUP_SIZE"), granflow::gpu::context::WORKGROUP_SIZE);
+    let (_, c) = m.constants.iter().find(|(_, c)| c.name.as_deref() == Some("BLOWUP_OVERLAP")).unwrap();
+    assert!(matches!(
+        m.global_expressions[c.init],
+        naga::Expression::Literal(naga::Literal::F32(v)) if v == granflow::stepper::BLOWUP_OVERLAP
+    ));
 }
 
 #[test]

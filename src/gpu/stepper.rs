@@ -58,6 +58,9 @@ struct DeviceState {
     extremes: wgpu::Buffer,
     impact_count: wgpu::Buffer,
     impact_log: wgpu::Buffer,
+    /// Non-zero once a particle is no longer physical (record.wgsl), and its host-mapped copy.
+    alarm: wgpu::Buffer,
+    alarm_copy: wgpu::Buffer,
     binning: BinningBuffers,
     binning_binds: BinningBindGroups,
     contact_binds: [wgpu::BindGroup; 2],
@@ -98,6 +101,8 @@ pub struct GpuStepper {
     step_times: Vec<f64>,
     /// Whether the warning about a full impact log was given.
     warned_log_full: bool,
+    /// The pending read of the alarm's copy, if one is under way.
+    alarm_watch: Option<std::sync::mpsc::Receiver<Result<(), wgpu::BufferAsyncError>>>,
     /// A blow-up found at a synchronisation without a step to return it from.
     pending_blowup: Option<Blowup>,
     /// What the binnings of every step so far found (read back at synchronisations).
@@ -142,6 +147,7 @@ impl GpuStepper {
             unreported: Unreported::default(),
             step_times: Vec::new(),
             warned_log_full: false,
+            alarm_watch: None,
             pending_blowup: None,
             binning_totals: BinningTotals::default(),
             warned_ranked: false,
@@ -184,6 +190,13 @@ impl GpuStepper {
         let impact_count = ctx.storage("impact count", &[0u32]);
         let impact_log =
             ctx.storage("impact log", &vec![ImpactEvent::default(); world.case.numerics.gpu_impact_log as usize]);
+        let alarm = ctx.storage("alarm", &[0u32]);
+        let alarm_copy = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("alarm copy"),
+            size: 4,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
         let binning = self.binning.buffers(ctx, capacity as u32, world.grid.num_cells() as u32);
         let binning_binds = self.binning.bind(ctx, &binning, &params, &position);
         let contact_bind = |k: usize| {
@@ -229,6 +242,7 @@ impl GpuStepper {
                     &id,
                     &impact_count,
                     &impact_log,
+                    &alarm,
                 ],
             )
         };
@@ -293,6 +307,8 @@ impl GpuStepper {
             extremes,
             impact_count,
             impact_log,
+            alarm,
+            alarm_copy,
             binning,
             binning_binds,
             contact_binds,
@@ -308,6 +324,43 @@ impl GpuStepper {
         self.parity = 0;
         self.steps_since_sync = 0;
         self.step_times.clear();
+        self.alarm_watch = None;
+    }
+
+    /// Looks, without waiting, at the alarm the device raises when a particle is no longer
+    /// physical; once it is raised the state is read back and checked, so a run that blew up stops
+    /// a few steps after the CPU would (while the copy is in flight), not at the next output.
+    fn watch_alarm(&mut self) -> Result<(), Blowup> {
+        let d = self.device.as_ref().expect("uploaded");
+        let Some(watch) = &self.alarm_watch else {
+            let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
+            encoder.copy_buffer_to_buffer(&d.alarm, 0, &d.alarm_copy, 0, 4);
+            self.ctx.queue.submit([encoder.finish()]);
+            let (tx, rx) = std::sync::mpsc::channel();
+            d.alarm_copy.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+                let _ = tx.send(r);
+            });
+            self.alarm_watch = Some(rx);
+            return Ok(());
+        };
+        let _ = self.ctx.device.poll(wgpu::PollType::Poll);
+        let raised = match watch.try_recv() {
+            Err(std::sync::mpsc::TryRecvError::Empty) => return Ok(()),
+            Ok(Ok(())) => {
+                let raised = d
+                    .alarm_copy
+                    .slice(..)
+                    .get_mapped_range()
+                    .map(|bytes| bytes.iter().any(|&b| b != 0))
+                    .map_err(|e| read_failed(self.state.time, self.state.step, anyhow::anyhow!("{e:?}")))?;
+                d.alarm_copy.unmap();
+                raised
+            }
+            Ok(Err(e)) => return Err(read_failed(self.state.time, self.state.step, e.into())),
+            Err(std::sync::mpsc::TryRecvError::Disconnected) => false,
+        };
+        self.alarm_watch = None;
+        if raised { self.synchronise() } else { Ok(()) }
     }
 
     /// Makes the host's state current and uploads it again in the same order, without the
@@ -598,6 +651,7 @@ impl Stepper for GpuStepper {
         self.parity = 1 - self.parity;
         self.device_ahead = true;
         self.steps_since_sync += 1;
+        self.watch_alarm()?;
         Ok(())
     }
 
