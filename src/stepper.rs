@@ -283,14 +283,15 @@ pub trait Stepper {
     /// The current state (a GPU stepper reads it back first).
     fn state(&mut self) -> &SimState;
     /// Hands the recorder what the stepper accumulated and has not reported yet (the GPU stepper
-    /// reports at synchronisations; the CPU stepper reports every step and has nothing pending).
+    /// reports what it read back with the state; the CPU stepper reports every step and has nothing
+    /// pending).
     fn report_pending(&mut self, recorder: &mut dyn Recorder);
     /// Net force of the particles on each wall [N], from the last step's contacts.
     fn wall_forces(&mut self) -> Vec<Vec3>;
     /// Warnings raised since the last call (inflow shortfalls...).
     fn take_warnings(&mut self) -> Vec<String>;
     /// Time, step and particles present, without synchronising (a GPU stepper answers from what
-    /// it tracks on the host; its particle count is the one of the last synchronisation).
+    /// it tracks on the host; its count includes the particles that left since its last read-back).
     fn clock(&mut self) -> Clock {
         let s = self.state();
         Clock { time: s.time, step: s.step, particles: s.particles.len() }

@@ -330,17 +330,17 @@ impl GpuStepper {
     /// Looks, without waiting, at the alarm the device raises when a particle is no longer
     /// physical; once it is raised the state is read back and checked, so a run that blew up stops
     /// a few steps after the CPU would (while the copy is in flight), not at the next output.
-    fn watch_alarm(&mut self) -> Result<(), Blowup> {
+    /// `copied`: the step just submitted copied the alarm for a new look.
+    fn watch_alarm(&mut self, copied: bool) -> Result<(), Blowup> {
         let d = self.device.as_ref().expect("uploaded");
         let Some(watch) = &self.alarm_watch else {
-            let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
-            encoder.copy_buffer_to_buffer(&d.alarm, 0, &d.alarm_copy, 0, 4);
-            self.ctx.queue.submit([encoder.finish()]);
-            let (tx, rx) = std::sync::mpsc::channel();
-            d.alarm_copy.slice(..).map_async(wgpu::MapMode::Read, move |r| {
-                let _ = tx.send(r);
-            });
-            self.alarm_watch = Some(rx);
+            if copied {
+                let (tx, rx) = std::sync::mpsc::channel();
+                d.alarm_copy.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+                    let _ = tx.send(r);
+                });
+                self.alarm_watch = Some(rx);
+            }
             return Ok(());
         };
         let _ = self.ctx.device.poll(wgpu::PollType::Poll);
@@ -647,11 +647,16 @@ impl Stepper for GpuStepper {
         self.contact_pass.encode(&mut encoder, &d.contact_binds[self.parity], d.n);
         dispatch(&mut encoder, &self.kick, &d.kick, d.n);
         dispatch(&mut encoder, &self.accumulate, &d.record_binds[self.parity], d.n);
+        // A new look at the alarm when the last one is done.
+        let copy_alarm = self.alarm_watch.is_none();
+        if copy_alarm {
+            encoder.copy_buffer_to_buffer(&d.alarm, 0, &d.alarm_copy, 0, 4);
+        }
         self.ctx.queue.submit([encoder.finish()]);
         self.parity = 1 - self.parity;
         self.device_ahead = true;
         self.steps_since_sync += 1;
-        self.watch_alarm()?;
+        self.watch_alarm(copy_alarm)?;
         Ok(())
     }
 
