@@ -4,7 +4,7 @@ use crate::cpu::contacts::occupied;
 use crate::layout::{ContactSummary, WALL_PARTNER};
 use crate::record::Recorder;
 use crate::world::World;
-use crate::world::inflow::{InflowProgress, feed};
+use crate::world::inflow::{InflowProgress, feed, owing};
 use crate::world::particles::{NewParticle, Particles};
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
@@ -78,9 +78,9 @@ impl SimState {
         self.particles.retain(&keep, world.contact_slots(), world.wall_slots());
     }
 
-    /// Inserts what the inflows owe at the current time.
+    /// Inserts what the inflows owe at the current time, at the steps that insert.
     pub fn insert_inflow(&mut self, world: &World, warnings: &mut Vec<String>) {
-        if world.inflows.is_empty() {
+        if !self.inserts_now(world) {
             return;
         }
         let present = std::mem::take(&mut self.particles.position);
@@ -89,6 +89,15 @@ impl SimState {
         for (particle, id) in new {
             self.particles.push(particle, id, world.contact_slots(), world.wall_slots());
         }
+    }
+
+    /// Whether this step inserts inflow: every `numerics.insert_interval` steps, when an inflow
+    /// owes particles. Inserting in batches (LIGGGHTS' `insert_every`) bounds how often the GPU
+    /// stepper reads back the particles near the inflows.
+    pub fn inserts_now(&self, world: &World) -> bool {
+        !world.inflows.is_empty()
+            && self.step.is_multiple_of(world.case.numerics.insert_interval as u64)
+            && owing(&world.inflows, &self.inflow, self.time)
     }
 
     /// What the inflows owe at the current time, with the ids the new particles get, given the

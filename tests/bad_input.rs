@@ -907,6 +907,13 @@ fn numerics_fields_are_checked() {
     );
     expect_accepted("neighbour_skin_zero", with(base_case(), "/numerics", json!({ "neighbour_skin": 0.0 })));
     expect_rejected(
+        "insert_interval_zero",
+        with(base_case(), "/numerics", json!({ "insert_interval": 0 })),
+        "field `numerics.insert_interval`",
+        "is 0",
+        "give the steps between inflow insertions",
+    );
+    expect_rejected(
         "gpu_impact_log_zero",
         with(base_case(), "/numerics", json!({ "gpu_impact_log": 0 })),
         "field `numerics.gpu_impact_log`",

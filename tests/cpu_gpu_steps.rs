@@ -214,8 +214,8 @@ fn slot_overflows_are_counted_every_step_on_the_gpu() {
 
 /// Inflow, outflow and the reorder on the device follow the CPU step for step: 2,000 spheres
 /// falling at 3 m/s out of the domain's open floor while an inflow at the top feeds 4e5 per
-/// second into a region they still crowd (so the overlap test rejects places), arrays reordered
-/// every 40 steps. After 700 steps both steppers have inserted and removed the same particles and
+/// second into a region they still crowd (so the overlap test rejects places), inserting every
+/// 5 steps, arrays reordered every 40 steps. After 700 steps both steppers have inserted and removed the same particles and
 /// hold them in the same order, at positions within 1e-3 of the smallest radius; and a GPU run
 /// whose state is read every 37 steps (a read-back, removal of the parked particles, upload), in
 /// buffers the inflow outgrows, is bit-identical to one read only at the end.
@@ -234,7 +234,7 @@ fn inflow_outflow_and_reorders_follow_the_cpu_and_reading_the_state_changes_noth
     case["particle_sets"][0]["size"] = json!({"type": "uniform", "min": 0.002, "max": 0.004});
     case["inflows"] = json!([{"particle_set": "p", "region": {"type": "box", "min": [-0.02, -0.02, 0.055], "max": [0.02, 0.02, 0.075]},
                               "count_rate": 4e5, "stop": 0.004, "velocity": [0.0, 0.0, -3.0], "velocity_spread": 0.3, "seed": 5}]);
-    case["numerics"] = json!({"reorder_interval": 40});
+    case["numerics"] = json!({"reorder_interval": 40, "insert_interval": 5});
     let world = world(&case);
     let mut rng = Rng::new(9);
     let mut particles: Vec<granflow::world::particles::NewParticle> = Vec::new();

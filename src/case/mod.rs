@@ -412,6 +412,9 @@ pub struct Numerics {
     /// Steps between physical reorders of the particle arrays by grid cell.
     #[serde(default = "default_reorder_interval")]
     pub reorder_interval: u32,
+    /// Steps between inflow insertions (each inserts what the inflows owe by then).
+    #[serde(default = "default_insert_interval")]
+    pub insert_interval: u32,
     /// Particle-particle history slots per particle; default from the size ratio.
     #[serde(default)]
     pub contact_slots: Option<u32>,
@@ -432,6 +435,9 @@ pub struct Numerics {
 fn default_reorder_interval() -> u32 {
     100
 }
+fn default_insert_interval() -> u32 {
+    100
+}
 fn default_grid_memory() -> u64 {
     2 << 30
 }
@@ -443,6 +449,7 @@ impl Default for Numerics {
     fn default() -> Self {
         Numerics {
             reorder_interval: default_reorder_interval(),
+            insert_interval: default_insert_interval(),
             contact_slots: None,
             max_particles: None,
             max_grid_memory: default_grid_memory(),

@@ -417,6 +417,13 @@ pub fn validate(case: &Case, file: &str) -> Result<(), InputError> {
     if let Some(skin) = case.numerics.neighbour_skin {
         c.non_negative("numerics.neighbour_skin", skin)?;
     }
+    if case.numerics.insert_interval == 0 {
+        return Err(c.fail(
+            "numerics.insert_interval",
+            "is 0",
+            "give the steps between inflow insertions (100 is the default; 1 inserts every step)",
+        ));
+    }
     if case.numerics.gpu_impact_log == 0 {
         return Err(c.fail(
             "numerics.gpu_impact_log",

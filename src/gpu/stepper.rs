@@ -15,7 +15,7 @@ use crate::layout::{ContactSlot, ContactSummary, ImpactEvent, InflowRegion, SimP
 use crate::record::{Recorder, StepWork, WallImpact};
 use crate::stepper::{Blowup, Clock, SimState, Stepper, StopKind, check_blowup};
 use crate::world::World;
-use crate::world::inflow::{owing, owing_region};
+use crate::world::inflow::owing_region;
 use crate::world::particles::Particles;
 use anyhow::{Result, bail};
 use bytemuck::Pod;
@@ -632,7 +632,7 @@ impl Stepper for GpuStepper {
         dispatch(&mut encoder, &self.kick_drift, &d.kick_drift, d.n);
         self.state.time += self.world.params.dt as f64;
         self.state.step += 1;
-        if owing(&self.world.inflows, &self.state.inflow, self.state.time) {
+        if self.state.inserts_now(&self.world) {
             self.ctx.queue.submit([encoder.finish()]);
             self.insert_inflow()?;
             encoder = self.ctx.device.create_command_encoder(&Default::default());
