@@ -98,7 +98,8 @@ struct ContactSummary {
     max_overlap_partner: u32,
     contact_overflow: u32,
     wall_overflow: u32,
-    _pad: array<u32, 3>,
+    new_wall_contacts: u32,
+    _pad: array<u32, 2>,
 }
 
 struct ImpactEvent {

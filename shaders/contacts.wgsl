@@ -195,7 +195,7 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         wall_contacts_new[wall_row].primitive = EMPTY_SLOT;
         force_out[i] = vec4<f32>(0.0);
         torque_out[i] = vec4<f32>(0.0);
-        summaries[i] = ContactSummary(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0u, 0u, 0u, array<u32, 3>(0u, 0u, 0u));
+        summaries[i] = ContactSummary(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0u, 0u, 0u, 0u, array<u32, 2>(0u, 0u));
         return;
     }
     let dt = params.dt;
@@ -214,7 +214,7 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
     while old_wall_count < wall_slots && wall_contacts_old[wall_row + old_wall_count].primitive != EMPTY_SLOT {
         old_wall_count += 1u;
     }
-    var summary = ContactSummary(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0u, 0u, 0u, array<u32, 3>(0u, 0u, 0u));
+    var summary = ContactSummary(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0u, 0u, 0u, 0u, array<u32, 2>(0u, 0u));
     var force = vec3<f32>(0.0);
     var torque = vec3<f32>(0.0);
 
@@ -520,6 +520,7 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         var flags = 0u;
         if touching {
             flags = WALL_TOUCHING | select(WALL_NEW_CONTACT, 0u, was_touching);
+            summary.new_wall_contacts += select(1u, 0u, was_touching);
         }
         wall_contacts_new[wall_row + kept] = WallContactSlot(r.tangential_spring, cand.primitive, r.rolling_torque,
                                                              bridge_volume, total, flags, cand.point, cand.feature);

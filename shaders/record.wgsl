@@ -61,7 +61,7 @@ fn accumulate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
         atomicOr(&alarm[0], 1u);
     }
     let row = i * params.wall_slots;
-    for (var k = 0u; k < params.wall_slots; k += 1u) {
+    for (var k = 0u; k < select(0u, params.wall_slots, s.new_wall_contacts > 0u); k += 1u) {
         let slot = wall_contacts[row + k];
         if slot.primitive == EMPTY_SLOT {
             break;

@@ -209,7 +209,9 @@ pub struct ContactSummary {
     /// Contacts that found no free history slot this step (particle-particle, wall).
     pub contact_overflow: u32,
     pub wall_overflow: u32,
-    pub _pad: [u32; 3],
+    /// Wall contacts that are new this step (impacts): the recorders look only at these rows.
+    pub new_wall_contacts: u32,
+    pub _pad: [u32; 2],
 }
 
 /// A new particle-wall contact as the GPU logs it for the recorders (shaders/record.wgsl): what

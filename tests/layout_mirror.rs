@@ -101,6 +101,7 @@ fn wgsl_structs_mirror_the_rust_layouts() {
             max_overlap_partner,
             contact_overflow,
             wall_overflow,
+            new_wall_contacts,
             _pad
         ]
     );

@@ -609,6 +609,7 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
         // An impact: touching now, and not touching (or not in contact at all) before.
         let was_touching = history_of[a] != usize::MAX && history.flags & WALL_TOUCHING != 0;
         let flags = if touching { WALL_TOUCHING | if was_touching { 0 } else { WALL_NEW_CONTACT } } else { 0 };
+        summary.new_wall_contacts += u32::from(flags & WALL_NEW_CONTACT != 0);
         out.wall_contacts[kept] = WallContactSlot {
             tangential_spring: result.tangential_spring.into(),
             primitive: cand.primitive,

@@ -181,19 +181,19 @@ impl CpuStepper {
         let world = &*self.world;
         let p = &self.state.particles;
         let w = world.wall_slots();
-        let new_contacts: Vec<(usize, WallContactSlot)> = {
-            p.wall_contacts
-                .par_chunks(w)
-                .with_min_len(1024)
-                .enumerate()
-                .flat_map_iter(|(i, row)| {
-                    occupied(row, |s| s.primitive)
-                        .iter()
-                        .filter(|s| s.flags & WALL_NEW_CONTACT != 0)
-                        .map(move |s| (i, *s))
-                })
-                .collect()
-        };
+        // Only the rows the contact pass counted new contacts in.
+        let new_contacts: Vec<(usize, WallContactSlot)> = self
+            .summaries
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.new_wall_contacts > 0)
+            .flat_map(|(i, _)| {
+                occupied(&p.wall_contacts[i * w..(i + 1) * w], |s| s.primitive)
+                    .iter()
+                    .filter(|s| s.flags & WALL_NEW_CONTACT != 0)
+                    .map(move |s| (i, *s))
+            })
+            .collect();
         for (i, slot) in new_contacts {
             let prim = &world.walls.primitives[slot.primitive as usize];
             let point = Vec3::from(slot.point);
