@@ -89,6 +89,11 @@ pub struct VerletList {
     /// Scratch: each particle's cell, in this list's grid at a build, in the binning grid when
     /// ordering the rows.
     cell_of: Vec<u32>,
+    /// Each particle's cell in the binning grid when the rows were last ordered; empty when they
+    /// have not been since the last build.
+    ordered_cells: Vec<u32>,
+    /// Scratch: the rows to order again (some partner changed cell).
+    stale: Vec<bool>,
     /// The binning of the last build.
     cells: CellLists,
     list: NeighbourList,
@@ -107,6 +112,8 @@ impl VerletList {
             skin,
             margin,
             cell_of: Vec::new(),
+            ordered_cells: Vec::new(),
+            stale: Vec::new(),
             cells: CellLists::default(),
             list: NeighbourList::default(),
             origin: Vec::new(),
@@ -140,6 +147,7 @@ impl VerletList {
             self.list = NeighbourList::build(&self.grid, &self.cells, position, self.margin);
             self.origin.clear();
             self.origin.extend_from_slice(position);
+            self.ordered_cells.clear();
             self.builds += 1;
         }
         self.order_by_cells(position, order_grid);
@@ -161,11 +169,27 @@ impl VerletList {
     /// in which a 27-cell search visits them (cells z, y, x ascending, each in index order). The
     /// contact pass sums forces and packs history rows in this order, so the CPU stepper gives
     /// the GPU's search order at every step, however old the list, and a resumed run continues bit
-    /// for bit. The rows change little from step to step: insertion sort, a few % of the step.
+    /// for bit. The rows change little from step to step: insertion sort, and between builds
+    /// only of the rows holding a particle that changed cell since the last ordering (the list is
+    /// symmetric: those are the rows of its partners).
     fn order_by_cells(&mut self, position: &[Vec4], grid: &GridSpec) {
         self.cell_of.clear();
         self.cell_of.par_extend(position.par_iter().with_min_len(4096).map(|x| grid.cell_index(x.truncate())));
-        let key = |j: u32| (self.cell_of[j as usize], j);
+        let all_stale = self.ordered_cells.len() != position.len();
+        self.stale.clear();
+        self.stale.resize(position.len(), all_stale);
+        if !all_stale {
+            for (c, (now, before)) in self.cell_of.iter().zip(&self.ordered_cells).enumerate() {
+                if now != before {
+                    for &j in self.list.of(c) {
+                        self.stale[j as usize] = true;
+                    }
+                }
+            }
+        }
+        std::mem::swap(&mut self.ordered_cells, &mut self.cell_of);
+        let key = |j: u32| (self.ordered_cells[j as usize], j);
+        let stale = &self.stale;
         // Rows of BUILD_CHUNK particles at a time, in parallel.
         let mut chunks = Vec::with_capacity(position.len().div_ceil(BUILD_CHUNK));
         let mut rest = self.list.items.as_mut_slice();
@@ -176,8 +200,11 @@ impl VerletList {
             chunks.push((rows, chunk));
             rest = tail;
         }
-        chunks.into_par_iter().for_each(|(rows, items)| {
-            for w in rows.windows(2) {
+        chunks.into_par_iter().enumerate().for_each(|(chunk, (rows, items))| {
+            for (k, w) in rows.windows(2).enumerate() {
+                if !stale[chunk * BUILD_CHUNK + k] {
+                    continue;
+                }
                 let row = &mut items[(w[0] - rows[0]) as usize..(w[1] - rows[0]) as usize];
                 for n in 1..row.len() {
                     let mut m = n;
