@@ -115,9 +115,9 @@ struct ImpactEvent {
 
 struct InflowRegion {
     lo: vec3<f32>,
-    capacity: u32,
+    _pad0: u32,
     hi: vec3<f32>,
-    _pad: u32,
+    _pad1: u32,
 }
 
 // Linear thread index of a 1D kernel dispatched in 2D beyond 65,535 workgroups

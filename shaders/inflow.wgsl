@@ -7,7 +7,7 @@
 @group(0) @binding(0) var<uniform> params: SimParams;
 @group(0) @binding(1) var<uniform> region: InflowRegion;
 @group(0) @binding(2) var<storage, read> position: array<vec4<f32>>;
-// [0]: how many particles were found (also beyond `capacity`, when the host must read them all).
+// [0]: how many particles were found (also beyond `found`'s length: then the host reads them all).
 @group(0) @binding(3) var<storage, read_write> found_count: array<atomic<u32>>;
 @group(0) @binding(4) var<storage, read_write> found: array<vec4<f32>>;
 
@@ -22,7 +22,7 @@ fn particles_in_region(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(n
         return;
     }
     let k = atomicAdd(&found_count[0], 1u);
-    if k < region.capacity {
+    if k < arrayLength(&found) {
         found[k] = p;
     }
 }

@@ -1,13 +1,12 @@
-// Accumulates what the recorders need between host synchronisations, per particle and without
-// atomics (so it is deterministic): contact work (the four terms of `ContactSummary`, as
-// `StepWork` sums them on the CPU) and wall impacts (count and ½ m |v_rel|² of each new wall
-// contact, as `WallImpact::kinetic_energy`), and the extremes the CPU checks every step: slot
-// overflows and the deepest overlap with its partner, so that nothing between two host
-// synchronisations goes unseen. The host sums the particles in f64.
-// Each impact is also appended to `impact_log` (the one atomic here: a counter, so the slots are
-// the hardware's order; the host sorts the events), with what `CpuStepper::report` hands the
-// recorders: velocity relative to the surface, point, normal from the centre, mass, particle and
-// primitive. A log that is full still counts every impact in `impact_count` and in `impacts`.
+// Accumulates what the recorders need between host read-backs, per particle (deterministic):
+// contact work (the four terms of `ContactSummary`, as `StepWork` sums them on the CPU), the
+// energy ½ m |v_rel|² of each new wall contact (as `WallImpact::kinetic_energy`), and the extremes
+// the CPU checks every step: slot overflows and the deepest overlap with its partner, so that
+// nothing between two read-backs goes unseen. The host sums the particles in f64.
+// Each impact is also counted in `impact_count` and appended to `impact_log` at the count's slot
+// (an atomic, so the slots are the hardware's order; the host sorts the events), with what
+// `CpuStepper::report` hands the recorders: velocity relative to the surface, point, normal from
+// the centre, mass, particle and primitive. A full log still counts every impact and its energy.
 
 @group(0) @binding(0) var<uniform> params: SimParams;
 @group(0) @binding(1) var<storage, read> summaries: array<ContactSummary>;
@@ -15,7 +14,7 @@
 @group(0) @binding(3) var<storage, read> velocity: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read> primitives: array<WallPrimitive>;
 @group(0) @binding(5) var<storage, read_write> work: array<vec4<f32>>;
-@group(0) @binding(6) var<storage, read_write> impacts: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read_write> impact_energy: array<f32>;
 // Per particle since the last synchronisation: particle and wall slot overflows, the largest
 // overlap ratio (f32 bits) and its partner (`ContactSummary::max_overlap_partner`).
 @group(0) @binding(7) var<storage, read_write> extremes: array<vec4<u32>>;
@@ -70,7 +69,7 @@ fn accumulate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
             let prim = primitives[slot.primitive];
             let surface = prim.surface_velocity + cross(prim.angular_velocity, slot.point - prim.a);
             let v = velocity[i].xyz - surface;
-            impacts[i] += vec4<f32>(1.0, 0.5 * velocity[i].w * dot(v, v), 0.0, 0.0);
+            impact_energy[i] += 0.5 * velocity[i].w * dot(v, v);
             let e = atomicAdd(&impact_count[0], 1u);
             if e < arrayLength(&impact_log) {
                 let normal = normalize_or_zero(slot.point - position[i].xyz);

@@ -238,10 +238,9 @@ pub struct ImpactEvent {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct InflowRegion {
     pub lo: [f32; 3],
-    /// Entries of the result buffer.
-    pub capacity: u32,
+    pub _pad0: u32,
     pub hi: [f32; 3],
-    pub _pad: u32,
+    pub _pad1: u32,
 }
 
 /// Flags `ContactSummary::max_overlap_partner` as a wall primitive.

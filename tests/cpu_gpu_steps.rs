@@ -28,15 +28,9 @@ fn setup_with(
     numerics: Option<serde_json::Value>,
 ) -> (std::sync::Arc<granflow::world::World>, Vec<granflow::world::particles::NewParticle>) {
     let stl = flat_mesh_stl("gpu-steps", -0.05, -0.05, 0.1, 0.0, 6);
-    let plane = |name: &str, point: [f64; 3], normal: [f64; 3]| json!({"name": name, "material": "w", "shape": {"type": "plane", "point": point, "normal": normal}});
-    let walls = json!([
-        {"name": "floor", "material": "w", "shape": {"type": "stl", "file": stl}},
-        plane("x0", [-0.022, 0.0, 0.0], [1.0, 0.0, 0.0]),
-        plane("x1", [0.022, 0.0, 0.0], [-1.0, 0.0, 0.0]),
-        plane("y0", [0.0, -0.022, 0.0], [0.0, 1.0, 0.0]),
-        plane("y1", [0.0, 0.022, 0.0], [0.0, -1.0, 0.0]),
-    ]);
-    let mut case = base_case(hertz_material(2e8, 0.5, 0.5, 0.05), [0.0, 0.0, -9.81], walls, 0.1);
+    let mut walls = vec![json!({"name": "floor", "material": "w", "shape": {"type": "stl", "file": stl}})];
+    walls.extend(side_planes());
+    let mut case = base_case(hertz_material(2e8, 0.5, 0.5, 0.05), [0.0, 0.0, -9.81], json!(walls), 0.1);
     case["domain"] = json!({"min": [-0.04, -0.04, -0.01], "max": [0.04, 0.04, 0.09]});
     case["particle_sets"][0]["size"] = json!({"type": "uniform", "min": 0.002, "max": 0.004});
     if let Some(m) = moisture {
@@ -46,21 +40,48 @@ fn setup_with(
         case["numerics"] = numerics;
     }
     let world = world(&case);
-    let mut rng = Rng::new(8);
-    let mut particles: Vec<granflow::world::particles::NewParticle> = Vec::new();
-    while particles.len() < 2000 {
-        let r = rng.range(0.001, 0.002) as f32;
-        let p = Vec3::new(rng.range(-0.02, 0.02) as f32, rng.range(-0.02, 0.02) as f32, rng.range(0.002, 0.07) as f32);
-        if particles.iter().all(|q| q.position.distance(p) > q.radius + r) {
-            let v = Vec3::new(rng.normal() as f32, rng.normal() as f32, rng.normal() as f32) * 0.5;
-            particles.push(world.kinds[0].particle(p, r, v));
-        }
-    }
+    let particles = scattered_spheres(&world, 8, 0.002, |rng| {
+        Vec3::new(rng.normal() as f32, rng.normal() as f32, rng.normal() as f32) * 0.5
+    });
     (world, particles)
 }
 
+/// The four side walls of the 44 mm square box the spheres move in.
+fn side_planes() -> Vec<serde_json::Value> {
+    let plane = |name: &str, point: [f64; 3], normal: [f64; 3]| json!({"name": name, "material": "w", "shape": {"type": "plane", "point": point, "normal": normal}});
+    vec![
+        plane("x0", [-0.022, 0.0, 0.0], [1.0, 0.0, 0.0]),
+        plane("x1", [0.022, 0.0, 0.0], [-1.0, 0.0, 0.0]),
+        plane("y0", [0.0, -0.022, 0.0], [0.0, 1.0, 0.0]),
+        plane("y1", [0.0, 0.022, 0.0], [0.0, -1.0, 0.0]),
+    ]
+}
+
+/// 2,000 non-overlapping spheres of radius 1–2 mm at random in x, y ∈ [−20, 20] mm and
+/// z ∈ [`z_min`, 70 mm], with the velocity `velocity` draws.
+fn scattered_spheres(
+    world: &granflow::world::World,
+    seed: u64,
+    z_min: f64,
+    mut velocity: impl FnMut(&mut Rng) -> Vec3,
+) -> Vec<granflow::world::particles::NewParticle> {
+    let mut rng = Rng::new(seed);
+    let mut particles: Vec<granflow::world::particles::NewParticle> = Vec::new();
+    while particles.len() < 2000 {
+        let r = rng.range(0.001, 0.002) as f32;
+        let p = Vec3::new(rng.range(-0.02, 0.02) as f32, rng.range(-0.02, 0.02) as f32, rng.range(z_min, 0.07) as f32);
+        if particles.iter().all(|q| q.position.distance(p) > q.radius + r) {
+            let v = velocity(&mut rng);
+            particles.push(world.kinds[0].particle(p, r, v));
+        }
+    }
+    particles
+}
+
+/// The state at t = 0 with `particles` and the world's inflows not yet started.
 fn initial(world: &granflow::world::World, particles: &[granflow::world::particles::NewParticle]) -> SimState {
     let mut state = SimState::default();
+    state.inflow = world.inflows.iter().map(granflow::world::inflow::InflowProgress::new).collect();
     for (i, p) in particles.iter().enumerate() {
         state.particles.push(*p, i as u32, world.contact_slots(), world.wall_slots());
     }
@@ -222,35 +243,16 @@ fn slot_overflows_are_counted_every_step_on_the_gpu() {
 #[test]
 fn inflow_outflow_and_reorders_follow_the_cpu_and_reading_the_state_changes_nothing() {
     let Some(ctx) = gpu_or_skip() else { return };
-    let plane = |name: &str, point: [f64; 3], normal: [f64; 3]| json!({"name": name, "material": "w", "shape": {"type": "plane", "point": point, "normal": normal}});
-    let walls = json!([
-        plane("x0", [-0.022, 0.0, 0.0], [1.0, 0.0, 0.0]),
-        plane("x1", [0.022, 0.0, 0.0], [-1.0, 0.0, 0.0]),
-        plane("y0", [0.0, -0.022, 0.0], [0.0, 1.0, 0.0]),
-        plane("y1", [0.0, 0.022, 0.0], [0.0, -1.0, 0.0]),
-    ]);
-    let mut case = base_case(hertz_material(2e8, 0.5, 0.5, 0.05), [0.0, 0.0, -9.81], walls, 0.1);
+    let mut case = base_case(hertz_material(2e8, 0.5, 0.5, 0.05), [0.0, 0.0, -9.81], json!(side_planes()), 0.1);
     case["domain"] = json!({"min": [-0.04, -0.04, 0.0], "max": [0.04, 0.04, 0.09]});
     case["particle_sets"][0]["size"] = json!({"type": "uniform", "min": 0.002, "max": 0.004});
     case["inflows"] = json!([{"particle_set": "p", "region": {"type": "box", "min": [-0.02, -0.02, 0.055], "max": [0.02, 0.02, 0.075]},
                               "count_rate": 4e5, "stop": 0.004, "velocity": [0.0, 0.0, -3.0], "velocity_spread": 0.3, "seed": 5}]);
     case["numerics"] = json!({"reorder_interval": 40, "insert_interval": 5});
     let world = world(&case);
-    let mut rng = Rng::new(9);
-    let mut particles: Vec<granflow::world::particles::NewParticle> = Vec::new();
-    while particles.len() < 2000 {
-        let r = rng.range(0.001, 0.002) as f32;
-        let p = Vec3::new(rng.range(-0.02, 0.02) as f32, rng.range(-0.02, 0.02) as f32, rng.range(0.0021, 0.07) as f32);
-        if particles.iter().all(|q| q.position.distance(p) > q.radius + r) {
-            let v = Vec3::new(rng.normal() as f32 * 0.3, rng.normal() as f32 * 0.3, -3.0);
-            particles.push(world.kinds[0].particle(p, r, v));
-        }
-    }
-    let initial = |world: &granflow::world::World, particles: &[granflow::world::particles::NewParticle]| {
-        let mut state = initial(world, particles);
-        state.inflow = world.inflows.iter().map(granflow::world::inflow::InflowProgress::new).collect();
-        state
-    };
+    let particles = scattered_spheres(&world, 9, 0.0021, |rng| {
+        Vec3::new(rng.normal() as f32 * 0.3, rng.normal() as f32 * 0.3, -3.0)
+    });
     let steps = 700;
     let mut cpu = granflow::cpu::CpuStepper::new(world.clone(), initial(&world, &particles), 2);
     let (_, cpu_log) = run_logged(&mut cpu, steps);

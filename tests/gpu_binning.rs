@@ -83,10 +83,8 @@ fn params(grid: &GridSpec, num_particles: u32) -> SimParams {
 }
 
 struct GpuResult {
-    /// The grid's cells (the parking cell's items are the last ones of `items`).
+    /// The grid's cells and the parking cell after them (num_cells + 2 offsets).
     lists: CellLists,
-    /// The offsets with the parking cell's: num_cells + 2 entries.
-    offsets_with_parking: Vec<u32>,
     cell_of: Vec<u32>,
     status: Vec<u32>,
     seconds: f64,
@@ -110,23 +108,25 @@ fn gpu_bin(gpu: &Gpu, grid: &GridSpec, positions: &[Vec4], runs: usize) -> GpuRe
         submit(gpu, enc);
         seconds = start.elapsed().as_secs_f64();
     }
-    let offsets_with_parking: Vec<u32> = ctx.read(&bufs.offsets, num_cells as usize + 2).unwrap();
     GpuResult {
         lists: CellLists {
-            offsets: offsets_with_parking[..num_cells as usize + 1].to_vec(),
+            offsets: ctx.read(&bufs.offsets, num_cells as usize + 2).unwrap(),
             items: ctx.read(&bufs.items, n as usize).unwrap(),
         },
-        offsets_with_parking,
         cell_of: ctx.read(&bufs.cell_of, n as usize).unwrap(),
         status: ctx.read(&bufs.status, STATUS_LEN).unwrap(),
         seconds,
     }
 }
 
+/// The CPU's counting sort, with the GPU's parking cell (index num_cells) for particles that left
+/// the domain (radius negated; the CPU stepper removes them instead).
 fn cpu_bin(grid: &GridSpec, positions: &[Vec4]) -> (Vec<u32>, CellLists) {
-    let cells: Vec<u32> = positions.iter().map(|p| grid.cell_index(p.truncate())).collect();
+    let parking = grid.num_cells() as u32;
+    let cells: Vec<u32> =
+        positions.iter().map(|p| if p.w < 0.0 { parking } else { grid.cell_index(p.truncate()) }).collect();
     let mut lists = CellLists::default();
-    grid::counting_sort(&cells, grid.num_cells(), &mut lists);
+    grid::counting_sort(&cells, grid.num_cells() + 1, &mut lists);
     (cells, lists)
 }
 
@@ -286,19 +286,9 @@ fn parked_particles_go_to_the_parking_cell_last() {
             p.w = -p.w;
         }
     }
-    let parking = grid.num_cells() as u32;
-    let cells: Vec<u32> =
-        positions.iter().map(|p| if p.w < 0.0 { parking } else { grid.cell_index(p.truncate()) }).collect();
-    let mut lists = CellLists::default();
-    grid::counting_sort(&cells, grid.num_cells() + 1, &mut lists);
-    let got = gpu_bin(gpu, &grid, &positions, 1);
-    let offsets = &got.offsets_with_parking;
-    assert_eq!(got.cell_of, cells);
-    assert!(*offsets == lists.offsets, "offsets differ at {:?}", first_difference(offsets, &lists.offsets));
-    assert!(got.lists.items == lists.items, "items differ at {:?}", first_difference(&got.lists.items, &lists.items));
-    let parked = positions.len() as u32 - offsets[grid.num_cells()];
-    assert_eq!(parked, (0..positions.len()).filter(|i| i % 7 == 3).count() as u32);
-    assert_eq!(got.status[STATUS_MAX_COUNT], parked, "the parking cell is the largest and counted");
+    let status = check_binning(gpu, &grid, &positions, "every 7th parked");
+    let parked = (0..positions.len()).filter(|i| i % 7 == 3).count() as u32;
+    assert_eq!(status[STATUS_MAX_COUNT], parked, "the parking cell is the largest and counted");
 }
 
 /// Points within a few ULP of every cell face, so that a division that is not correctly rounded

@@ -105,7 +105,7 @@ fn wgsl_structs_mirror_the_rust_layouts() {
             _pad
         ]
     );
-    check_mirror!(m, InflowRegion, [lo, capacity, hi, _pad]);
+    check_mirror!(m, InflowRegion, [lo, _pad0, hi, _pad1]);
     check_mirror!(m, ImpactEvent, [velocity, particle_id, point, primitive, normal, mass, step, _pad]);
 }
 

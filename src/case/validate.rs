@@ -23,6 +23,11 @@ impl Checker<'_> {
         }
     }
 
+    /// A count that must be at least 1.
+    fn at_least_one(&self, field: &str, value: u32, fix: &str) -> Result<(), InputError> {
+        if value >= 1 { Ok(()) } else { Err(self.fail(field, "is 0", fix)) }
+    }
+
     fn non_negative(&self, field: &str, value: f64) -> Result<(), InputError> {
         if value.is_finite() && value >= 0.0 {
             Ok(())
@@ -407,29 +412,23 @@ pub fn validate(case: &Case, file: &str) -> Result<(), InputError> {
             ));
         }
     }
-    if case.numerics.reorder_interval == 0 {
-        return Err(c.fail(
-            "numerics.reorder_interval",
-            "is 0",
-            "give the steps between reorders (100 is the default)",
-        ));
-    }
+    c.at_least_one(
+        "numerics.reorder_interval",
+        case.numerics.reorder_interval,
+        "give the steps between reorders (100 is the default)",
+    )?;
+    c.at_least_one(
+        "numerics.insert_interval",
+        case.numerics.insert_interval,
+        "give the steps between inflow insertions (100 is the default; 1 inserts every step)",
+    )?;
+    c.at_least_one(
+        "numerics.gpu_impact_log",
+        case.numerics.gpu_impact_log,
+        "give the wall impacts the GPU may log between outputs (262144 is the default, 64 bytes each)",
+    )?;
     if let Some(skin) = case.numerics.neighbour_skin {
         c.non_negative("numerics.neighbour_skin", skin)?;
-    }
-    if case.numerics.insert_interval == 0 {
-        return Err(c.fail(
-            "numerics.insert_interval",
-            "is 0",
-            "give the steps between inflow insertions (100 is the default; 1 inserts every step)",
-        ));
-    }
-    if case.numerics.gpu_impact_log == 0 {
-        return Err(c.fail(
-            "numerics.gpu_impact_log",
-            "is 0",
-            "give the wall impacts the GPU may log between outputs (262144 is the default, 64 bytes each)",
-        ));
     }
     for (i, wall) in case.walls.iter().enumerate() {
         let f = format!("walls[{i}]");

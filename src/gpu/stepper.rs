@@ -53,7 +53,8 @@ struct DeviceState {
     wall_contacts: [wgpu::Buffer; 2],
     summaries: wgpu::Buffer,
     work: wgpu::Buffer,
-    impacts: wgpu::Buffer,
+    /// ½ m |v_rel|² of each particle's wall impacts since the last read-back [J].
+    impact_energy: wgpu::Buffer,
     /// Slot overflows and the deepest overlap per particle since the last synchronisation.
     extremes: wgpu::Buffer,
     impact_count: wgpu::Buffer,
@@ -185,7 +186,7 @@ impl GpuStepper {
         ];
         let summaries = ctx.storage("summaries", &vec![ContactSummary::default(); capacity]);
         let work = rows("work", &[]);
-        let impacts = rows("impacts", &[]);
+        let impact_energy = ctx.storage("impact energy", &vec![0f32; capacity]);
         let extremes = ctx.storage("extremes", &vec![[0u32; 4]; capacity]);
         let impact_count = ctx.storage("impact count", &[0u32]);
         let impact_log =
@@ -236,7 +237,7 @@ impl GpuStepper {
                     &velocity,
                     &self.contact_pass.primitives,
                     &work,
-                    &impacts,
+                    &impact_energy,
                     &extremes,
                     &position,
                     &id,
@@ -251,35 +252,29 @@ impl GpuStepper {
         // scratch buffer, the history from the half the next step reads into the other half.
         let scratch = rows("reorder scratch", &[]);
         let words = |bytes: usize| (bytes / 4) as u32;
-        let reorder_from = |k: usize| {
-            let order = &binning.items;
-            let mut gathers: Vec<RowGather> =
-                [&position, &velocity, &angular_velocity, &force, &torque, &work, &impacts, &extremes]
-                    .into_iter()
-                    .map(|b| self.reorder.gather(ctx, &params, order, b, &scratch, 4, true))
-                    .collect();
-            for b in [&material, &id] {
-                gathers.push(self.reorder.gather(ctx, &params, order, b, &scratch, 1, true));
-            }
-            gathers.push(self.reorder.gather(
-                ctx,
-                &params,
-                order,
-                &contacts[k],
-                &contacts[1 - k],
-                words(s * size_of::<ContactSlot>()),
-                false,
-            ));
-            gathers.push(self.reorder.gather(
-                ctx,
-                &params,
-                order,
-                &wall_contacts[k],
-                &wall_contacts[1 - k],
-                words(w * size_of::<WallContactSlot>()),
-                false,
-            ));
-            gathers
+        let reorder_from = |k: usize| -> Vec<RowGather> {
+            // (array, gathered into, words per row, copied back)
+            let vec4 = |b| (b, &scratch, 4, true);
+            let word = |b| (b, &scratch, 1, true);
+            [
+                vec4(&position),
+                vec4(&velocity),
+                vec4(&angular_velocity),
+                vec4(&force),
+                vec4(&torque),
+                vec4(&work),
+                vec4(&extremes),
+                word(&impact_energy),
+                word(&material),
+                word(&id),
+                (&contacts[k], &contacts[1 - k], words(s * size_of::<ContactSlot>()), false),
+                (&wall_contacts[k], &wall_contacts[1 - k], words(w * size_of::<WallContactSlot>()), false),
+            ]
+            .into_iter()
+            .map(|(source, gathered, row, back)| {
+                self.reorder.gather(ctx, &params, &binning.items, source, gathered, row, back)
+            })
+            .collect()
         };
         let reorder = [reorder_from(0), reorder_from(1)];
         let inflow_region = ctx.uniform("inflow region", &InflowRegion::default());
@@ -303,7 +298,7 @@ impl GpuStepper {
             wall_contacts,
             summaries,
             work,
-            impacts,
+            impact_energy,
             extremes,
             impact_count,
             impact_log,
@@ -403,12 +398,13 @@ impl GpuStepper {
                 s.max_overlap_partner = e[3];
             }
             let work: Vec<Vec4> = ctx.read(&d.work, n).map_err(read)?;
-            let impacts: Vec<Vec4> = ctx.read(&d.impacts, n).map_err(read)?;
+            let impact_energy: Vec<f32> = ctx.read(&d.impact_energy, n).map_err(read)?;
             let binning =
                 BinningTotals::from_words(&ctx.read::<u32>(&d.binning.status_total, TOTAL_LEN).map_err(read)?);
-            let logged = ctx.read::<u32>(&d.impact_count, 1).map_err(read)?[0] as usize;
-            let capacity = self.world.case.numerics.gpu_impact_log as usize;
-            let mut events: Vec<ImpactEvent> = ctx.read(&d.impact_log, logged.min(capacity)).map_err(read)?;
+            // Every impact is counted, the first `capacity` of them logged.
+            let count = ctx.read::<u32>(&d.impact_count, 1).map_err(read)?[0] as u64;
+            let capacity = self.world.case.numerics.gpu_impact_log as u64;
+            let mut events: Vec<ImpactEvent> = ctx.read(&d.impact_log, count.min(capacity) as usize).map_err(read)?;
             events.sort_unstable_by_key(|e| (e.step, e.particle_id, e.primitive));
             let u = &mut self.unreported;
             for w in &work {
@@ -426,9 +422,8 @@ impl GpuStepper {
                     impact.kinetic_energy() as f64
                 })
                 .sum();
-            let count = impacts.iter().map(|v| v.x as f64).sum::<f64>().round() as u64;
-            let energy = impacts.iter().map(|v| v.y as f64).sum::<f64>();
             if count > events.len() as u64 {
+                let energy = impact_energy.iter().map(|&e| e as f64).sum::<f64>();
                 u.unlogged.0 += count - events.len() as u64;
                 u.unlogged.1 += energy - logged_energy;
                 if !self.warned_log_full {
@@ -472,11 +467,7 @@ impl GpuStepper {
             return Ok(());
         }
         let (s, w) = (world.contact_slots(), world.wall_slots());
-        let mut rows = Particles::default();
-        for (particle, id) in &new {
-            rows.push(*particle, *id, s, w);
-        }
-        let d = self.device.as_mut().expect("uploaded");
+        let d = self.device.as_ref().expect("uploaded");
         if d.n as usize + new.len() > d.capacity as usize {
             self.pull()?;
             for (particle, id) in new {
@@ -486,6 +477,11 @@ impl GpuStepper {
             self.upload();
             return Ok(());
         }
+        let mut rows = Particles::default();
+        for (particle, id) in &new {
+            rows.push(*particle, *id, s, w);
+        }
+        let d = self.device.as_mut().expect("uploaded");
         let n = d.n as usize;
         let queue = &self.ctx.queue;
         write_rows(queue, &d.position, n, &rows.position);
@@ -498,9 +494,10 @@ impl GpuStepper {
         write_rows(queue, &d.contacts[self.parity], n * s, &rows.contacts);
         write_rows(queue, &d.wall_contacts[self.parity], n * w, &rows.wall_contacts);
         let zeros = vec![Vec4::ZERO; new.len()];
-        for accumulator in [&d.work, &d.impacts, &d.extremes] {
+        for accumulator in [&d.work, &d.extremes] {
             write_rows(queue, accumulator, n, &zeros);
         }
+        write_rows(queue, &d.impact_energy, n, &vec![0f32; new.len()]);
         // The step writes the parameters with the new count before its binning.
         d.n += new.len() as u32;
         Ok(())
@@ -511,7 +508,7 @@ impl GpuStepper {
     fn particles_in_region(&self, lo: DVec3, hi: DVec3) -> Result<Vec<Vec4>> {
         let d = self.device.as_ref().expect("uploaded");
         let widen = |v: DVec3, sign: f64| (v + (v.abs() * 1e-6 + DVec3::splat(1e-9)) * sign).as_vec3().to_array();
-        let region = InflowRegion { lo: widen(lo, -1.0), capacity: INFLOW_FOUND_CAPACITY, hi: widen(hi, 1.0), _pad: 0 };
+        let region = InflowRegion { lo: widen(lo, -1.0), _pad0: 0, hi: widen(hi, 1.0), _pad1: 0 };
         self.ctx.queue.write_buffer(&d.inflow_region, 0, bytemuck::bytes_of(&region));
         let mut encoder = self.ctx.device.create_command_encoder(&Default::default());
         encoder.clear_buffer(&d.inflow_found_count, 0, None);

@@ -63,6 +63,11 @@ impl InflowSource {
         (end - self.start).max(0.0)
     }
 
+    /// Whether the inflow has started and has more to insert at `time`.
+    fn owes(&self, progress: &InflowProgress, time: f64) -> bool {
+        time >= self.start && self.behind(progress, time)
+    }
+
     /// Whether the inflow has more to insert at `time` (in mass or count, as its rate is given).
     fn behind(&self, progress: &InflowProgress, time: f64) -> bool {
         if self.total_mass.is_some_and(|m| progress.inserted_mass >= m) {
@@ -173,13 +178,13 @@ impl OverlapIndex {
 /// Attempts per particle before an inflow gives up for this step.
 const PLACEMENT_ATTEMPTS: usize = 30;
 
-/// Whether any inflow has something to insert at `time` (what `feed` would try to place).
+/// Whether any inflow owes particles at `time` (what `feed` would try to place).
 pub fn owing(sources: &[InflowSource], progress: &[InflowProgress], time: f64) -> bool {
-    sources.iter().zip(progress).any(|(source, prog)| time >= source.start && source.behind(prog, time))
+    sources.iter().zip(progress).any(|(source, prog)| source.owes(prog, time))
 }
 
-/// The box around which `feed` looks for particles at `time`: the union of the owing inflows'
-/// regions grown by `max_diameter` (`None` when none owes).
+/// The box around which `feed` looks for particles at `time`: the union of the regions, grown by
+/// `max_diameter`, of the inflows that owe particles (`None` when none does).
 pub fn owing_region(
     sources: &[InflowSource],
     progress: &[InflowProgress],
@@ -189,7 +194,7 @@ pub fn owing_region(
     sources
         .iter()
         .zip(progress)
-        .filter(|(source, prog)| time >= source.start && source.behind(prog, time))
+        .filter(|(source, prog)| source.owes(prog, time))
         .map(|(source, _)| source.aabb(max_diameter))
         .reduce(|(lo, hi), (l, h)| (lo.min(l), hi.max(h)))
 }
@@ -208,7 +213,7 @@ pub fn feed(
 ) -> Vec<NewParticle> {
     let mut out = Vec::new();
     for (index, (source, prog)) in sources.iter().zip(progress.iter_mut()).enumerate() {
-        if time < source.start || !source.behind(prog, time) {
+        if !source.owes(prog, time) {
             continue;
         }
         let (lo, hi) = source.aabb(max_diameter);
