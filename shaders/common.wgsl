@@ -99,7 +99,8 @@ struct ContactSummary {
     contact_overflow: u32,
     wall_overflow: u32,
     new_wall_contacts: u32,
-    _pad: array<u32, 2>,
+    contacts_held: u32,
+    wall_contacts_held: u32,
 }
 
 struct ImpactEvent {

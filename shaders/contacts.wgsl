@@ -195,7 +195,7 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         wall_contacts_new[wall_row].primitive = EMPTY_SLOT;
         force_out[i] = vec4<f32>(0.0);
         torque_out[i] = vec4<f32>(0.0);
-        summaries[i] = ContactSummary(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0u, 0u, 0u, 0u, array<u32, 2>(0u, 0u));
+        summaries[i] = ContactSummary(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0u, 0u, 0u, 0u, 0u, 0u);
         return;
     }
     let dt = params.dt;
@@ -214,7 +214,7 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
     while old_wall_count < wall_slots && wall_contacts_old[wall_row + old_wall_count].primitive != EMPTY_SLOT {
         old_wall_count += 1u;
     }
-    var summary = ContactSummary(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0u, 0u, 0u, 0u, array<u32, 2>(0u, 0u));
+    var summary = ContactSummary(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0u, 0u, 0u, 0u, 0u, 0u);
     var force = vec3<f32>(0.0);
     var torque = vec3<f32>(0.0);
 
@@ -545,6 +545,8 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
     if kept < wall_slots {
         wall_contacts_new[wall_row + kept].primitive = EMPTY_SLOT;
     }
+    summary.contacts_held = used;
+    summary.wall_contacts_held = kept;
     force_out[i] = vec4<f32>(force, liquid);
     torque_out[i] = vec4<f32>(torque, 0.0);
     summaries[i] = summary;

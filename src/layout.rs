@@ -211,7 +211,10 @@ pub struct ContactSummary {
     pub wall_overflow: u32,
     /// Wall contacts that are new this step (impacts): the recorders look only at these rows.
     pub new_wall_contacts: u32,
-    pub _pad: [u32; 2],
+    /// Lengths of the history rows written this step (particle contacts, wall contacts): the
+    /// next CPU pass reads this many slots without scanning for the terminator.
+    pub contacts_held: u32,
+    pub wall_contacts_held: u32,
 }
 
 /// A new particle-wall contact as the GPU logs it for the recorders (shaders/record.wgsl): what

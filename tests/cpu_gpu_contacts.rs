@@ -139,7 +139,8 @@ fn compare_one_pass(ctx: &GpuContext, moisture: Option<serde_json::Value>) -> He
     let mut force = vec![Vec4::ZERO; n];
     let mut torque = vec![Vec4::ZERO; n];
     let mut contacts = vec![ContactSlot::default(); n * slots];
-    let mut wall_contacts = vec![WallContactSlot::default(); n * wall_slots];
+    // The pass updates wall rows in place.
+    let mut wall_contacts = p.wall_contacts.clone();
     let mut summaries = vec![ContactSummary::default(); n];
     let mut scratch = ContactScratch::default();
     for i in 0..n {

@@ -153,7 +153,8 @@ fn cpu_pass(world: &World, p: &Particles, cells: &CellLists) -> Outputs {
         force: vec![Vec4::ZERO; n],
         torque: vec![Vec4::ZERO; n],
         contacts: vec![ContactSlot::default(); n * s],
-        wall_contacts: vec![WallContactSlot::default(); n * w],
+        // The pass updates wall rows in place.
+        wall_contacts: p.wall_contacts.clone(),
         summaries: vec![ContactSummary::default(); n],
     };
     let mut scratch = ContactScratch::default();

@@ -102,7 +102,8 @@ fn wgsl_structs_mirror_the_rust_layouts() {
             contact_overflow,
             wall_overflow,
             new_wall_contacts,
-            _pad
+            contacts_held,
+            wall_contacts_held
         ]
     );
     check_mirror!(m, InflowRegion, [lo, _pad0, hi, _pad1]);

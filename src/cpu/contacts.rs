@@ -4,6 +4,13 @@
 //! visit the same touching pairs in the same order) and every wall contact, and writes its own
 //! force, torque and contact history. Each pair is computed from both sides
 //! with antisymmetric inputs, so both sides hold exact mirror images and no atomics are needed.
+//!
+//! The pass is bound by memory traffic, not arithmetic: a particle's own history rows are the only
+//! data it reads that the hardware prefetcher cannot foresee. So the rows' lengths come from the
+//! summaries of the pass that wrote them (no scan for the terminator), only their occupied front
+//! is prefetched, and the wall row, which only this particle reads, is updated in place (a
+//! particle away from the walls touches no wall row at all). The GPU ping-pongs both kinds of rows
+//! and writes the same lengths into its summaries.
 
 use crate::grid::neighbours::NeighbourList;
 use crate::grid::{CellLists, GridSpec};
@@ -28,7 +35,10 @@ pub struct ContactInputs<'a> {
     pub material: &'a [u32],
     pub id: &'a [u32],
     pub contacts: &'a [ContactSlot],
-    pub wall_contacts: &'a [WallContactSlot],
+    /// The summaries of the pass that wrote the history rows, whose `contacts_held` and
+    /// `wall_contacts_held` are the rows' lengths; `None` (the particles changed since): the
+    /// rows are scanned for their terminators.
+    pub row_lengths: Option<&'a [ContactSummary]>,
     pub particle_table: &'a [ContactParams],
     pub wall_table: &'a [ContactParams],
     pub primitives: &'a [WallPrimitive],
@@ -54,7 +64,7 @@ impl<'a> ContactInputs<'a> {
             material: &particles.material,
             id: &particles.id,
             contacts: &particles.contacts,
-            wall_contacts: &particles.wall_contacts,
+            row_lengths: None,
             particle_table: &world.contacts.particle,
             wall_table: &world.contacts.wall,
             primitives: &world.walls.primitives,
@@ -68,7 +78,9 @@ impl<'a> ContactInputs<'a> {
 pub struct ContactOutputs<'a> {
     pub force: &'a mut Vec4,
     pub torque: &'a mut Vec4,
+    /// The new particle-contact history row.
     pub contacts: &'a mut [ContactSlot],
+    /// The wall-contact history row, read and updated in place.
     pub wall_contacts: &'a mut [WallContactSlot],
     pub summary: &'a mut ContactSummary,
 }
@@ -240,32 +252,31 @@ fn wall_contact_radius(prim: &WallPrimitive, radius: f32) -> f32 {
     }
 }
 
-/// Particles ahead whose history rows are prefetched, and how much of their rows: 8 particle
-/// slots, more than a dense bed's contacts per particle, and the first cache line of wall slots.
+/// Particles ahead whose particle-contact row is prefetched; when the row lengths are unknown, 8
+/// slots of it, more than a dense bed's contacts per particle.
 const PREFETCH_AHEAD: usize = 4;
-const PREFETCH_CONTACT_BYTES: usize = 8 * size_of::<ContactSlot>();
-const PREFETCH_WALL_BYTES: usize = 64;
+const PREFETCH_UNKNOWN_SLOTS: usize = 8;
 
-/// Asks the cache for `bytes` of `rows` from element `start` (nothing past the end). History rows
-/// are `contact_slots` × 48 B apart and only their front is read, a pattern the hardware
-/// prefetcher misses: profiles put a quarter of the step on the first load of a row. (500 steps of
-/// the dense settle on one thread, five runs each side by side: 5.4-6.8 s with, 5.5-11 s without;
-/// this shared machine's memory is noisy, the prefetch makes the stepper less sensitive to it.)
-fn prefetch<T>(rows: &[T], start: usize, bytes: usize) {
+/// Asks the cache for `count` elements of `rows` from element `start` (nothing past the end).
+/// History rows are `contact_slots` × 48 B apart and only their front is read, a pattern the
+/// hardware prefetcher misses: profiles put a quarter of the step on the first load of a row.
+/// Every line asked for holds a line-fill buffer until it arrives, so asking for more than is
+/// read slows the pass down (the fill buffers, not arithmetic, bound it).
+fn prefetch<T>(rows: &[T], start: usize, count: usize) {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
         let begin = rows.as_ptr().wrapping_add(start.min(rows.len())) as *const i8;
-        let end = rows.as_ptr_range().end as *const i8;
+        let end = (rows.as_ptr_range().end as *const i8).min(begin.wrapping_add(count * size_of::<T>()));
         let mut line = begin;
-        while line < end && line < begin.wrapping_add(bytes) {
+        while line < end {
             // SAFETY: a prefetch is a hint; it never faults and reads nothing into the program.
             unsafe { _mm_prefetch::<_MM_HINT_T0>(line) };
             line = line.wrapping_add(64);
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = (rows, start, bytes);
+    let _ = (rows, start, count);
 }
 
 /// Working memory of the contact pass, reused from particle to particle (only the front it
@@ -273,12 +284,29 @@ fn prefetch<T>(rows: &[T], start: usize, bytes: usize) {
 /// of a free-fall step.
 pub struct ContactScratch {
     wall_candidates: [WallCandidate; MAX_WALL_CANDIDATES],
+    /// The wall row as it was, before the pass overwrites it in place.
+    old_wall: [WallContactSlot; MAX_WALL_CANDIDATES],
 }
 
 impl Default for ContactScratch {
     fn default() -> Self {
         let none = WallCandidate { distance2: 0.0, feature: 0, primitive: 0, point: Vec3::ZERO };
-        ContactScratch { wall_candidates: [none; MAX_WALL_CANDIDATES] }
+        ContactScratch {
+            wall_candidates: [none; MAX_WALL_CANDIDATES],
+            old_wall: [WallContactSlot::default(); MAX_WALL_CANDIDATES],
+        }
+    }
+}
+
+/// The lengths of particle `i`'s history rows (particle contacts, wall contacts).
+fn row_lengths(inp: &ContactInputs, i: usize, wall_row: &[WallContactSlot]) -> (usize, usize) {
+    match inp.row_lengths {
+        Some(summaries) => (summaries[i].contacts_held as usize, summaries[i].wall_contacts_held as usize),
+        None => {
+            let slots = inp.params.contact_slots as usize;
+            let row = &inp.contacts[i * slots..(i + 1) * slots];
+            (occupied(row, |s| s.partner).len(), occupied(wall_row, |s| s.primitive).len())
+        }
     }
 }
 
@@ -294,12 +322,20 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
     let mass = inp.velocity[i].w;
     let omega = inp.angular_velocity[i].truncate();
     let material = inp.material[i] as usize;
-    // The rows of a particle a few ahead will be needed soon: ask for them now (see `prefetch`).
-    prefetch(inp.contacts, (i + PREFETCH_AHEAD) * slots, PREFETCH_CONTACT_BYTES);
-    prefetch(inp.wall_contacts, (i + PREFETCH_AHEAD) * wall_slots, PREFETCH_WALL_BYTES);
-    // Rows are packed from the front and end at the first empty slot.
-    let old = occupied(&inp.contacts[i * slots..(i + 1) * slots], |s| s.partner);
-    let old_wall = occupied(&inp.wall_contacts[i * wall_slots..(i + 1) * wall_slots], |s| s.primitive);
+    // The particle-contact row of a particle a few ahead will be needed soon, and this one's wall
+    // row after its particle contacts: ask for them now (see `prefetch`).
+    let ahead = i + PREFETCH_AHEAD;
+    let ahead_held = match inp.row_lengths {
+        Some(summaries) => summaries.get(ahead).map_or(0, |s| s.contacts_held as usize),
+        None => PREFETCH_UNKNOWN_SLOTS,
+    };
+    prefetch(inp.contacts, ahead * slots, ahead_held);
+    let (held, wall_held) = row_lengths(inp, i, out.wall_contacts);
+    prefetch(out.wall_contacts, 0, wall_held);
+    // Rows are packed from the front.
+    let old = &inp.contacts[i * slots..i * slots + held];
+    scratch.old_wall[..wall_held].copy_from_slice(&out.wall_contacts[..wall_held]);
+    let old_wall = &scratch.old_wall[..wall_held];
     let mut summary = ContactSummary::default();
     let mut force = Vec3::ZERO;
     let mut torque = Vec3::ZERO;
@@ -634,13 +670,16 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
         }
     }
 
-    // Terminate the packed rows (a full row needs no terminator).
+    // Terminate the packed rows (a full row needs no terminator; the wall row's old terminator
+    // still stands when it holds as many contacts as before).
     if used < slots {
         out.contacts[used].partner = EMPTY_SLOT;
     }
-    if kept < wall_slots {
+    if kept < wall_slots && kept != wall_held {
         out.wall_contacts[kept].primitive = EMPTY_SLOT;
     }
+    summary.contacts_held = used.min(slots) as u32;
+    summary.wall_contacts_held = kept as u32;
     *out.force = force.extend(liquid);
     *out.torque = torque.extend(0.0);
     *out.summary = summary;

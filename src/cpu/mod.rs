@@ -24,8 +24,11 @@ pub struct CpuStepper {
     pool: Arc<rayon::ThreadPool>,
     neighbours: VerletList,
     next_contacts: Vec<ContactSlot>,
-    next_wall_contacts: Vec<WallContactSlot>,
     summaries: Vec<ContactSummary>,
+    /// The summaries of the pass before, which hold the lengths of the history rows it wrote.
+    previous_summaries: Vec<ContactSummary>,
+    /// Whether the particles are those (in the order) the last contact pass wrote rows for.
+    row_lengths_known: bool,
     warnings: Vec<String>,
     timings: PhaseTimes,
 }
@@ -76,8 +79,9 @@ impl CpuStepper {
             pool: Arc::new(pool),
             neighbours,
             next_contacts: Vec::new(),
-            next_wall_contacts: Vec::new(),
             summaries: Vec::new(),
+            previous_summaries: Vec::new(),
+            row_lengths_known: false,
             warnings: Vec::new(),
             timings: PhaseTimes::default(),
         }
@@ -93,8 +97,15 @@ impl CpuStepper {
 
     /// Mutable access for tests that set up a state by hand (the neighbour list is rebuilt).
     pub fn state_mut(&mut self) -> &mut SimState {
-        self.neighbours.invalidate();
+        self.particles_changed();
         &mut self.state
+    }
+
+    /// The particle arrays changed (order, insertion, removal, or by hand): the neighbour list
+    /// and the row lengths of the last contact pass no longer apply.
+    fn particles_changed(&mut self) {
+        self.neighbours.invalidate();
+        self.row_lengths_known = false;
     }
 
     /// Half a velocity-Verlet kick; the closing kick (after the contact pass) also adopts the free
@@ -140,7 +151,7 @@ impl CpuStepper {
         counting_sort(&cell_of, grid.num_cells(), &mut cells);
         let (s, w) = (self.world.contact_slots(), self.world.wall_slots());
         self.state.particles.permute(&cells.items, s, w);
-        self.neighbours.invalidate();
+        self.particles_changed();
     }
 
     fn contact_pass(&mut self) {
@@ -148,7 +159,7 @@ impl CpuStepper {
         let n = self.state.particles.len();
         let (s, w) = (world.contact_slots(), world.wall_slots());
         self.next_contacts.resize(n * s, ContactSlot::default());
-        self.next_wall_contacts.resize(n * w, WallContactSlot::default());
+        std::mem::swap(&mut self.summaries, &mut self.previous_summaries);
         self.summaries.resize(n, ContactSummary::default());
         let p = &mut self.state.particles;
         let mut params = world.params;
@@ -156,11 +167,16 @@ impl CpuStepper {
         // The pass reads the particles and writes only their force and torque: hold those apart.
         let mut force = std::mem::take(&mut p.force);
         let mut torque = std::mem::take(&mut p.torque);
-        let inputs = ContactInputs::new(world, &params, p, self.neighbours.list());
+        // The wall rows are updated in place: hold them apart too.
+        let mut wall_contacts = std::mem::take(&mut p.wall_contacts);
+        let mut inputs = ContactInputs::new(world, &params, p, self.neighbours.list());
+        if self.row_lengths_known {
+            inputs.row_lengths = Some(&self.previous_summaries);
+        }
         force
             .par_iter_mut()
             .zip(torque.par_iter_mut())
-            .zip(self.next_contacts.par_chunks_mut(s).zip(self.next_wall_contacts.par_chunks_mut(w)))
+            .zip(self.next_contacts.par_chunks_mut(s).zip(wall_contacts.par_chunks_mut(w)))
             .zip(self.summaries.par_iter_mut())
             .enumerate()
             .with_min_len(128)
@@ -173,8 +189,9 @@ impl CpuStepper {
             );
         p.force = force;
         p.torque = torque;
+        p.wall_contacts = wall_contacts;
         std::mem::swap(&mut p.contacts, &mut self.next_contacts);
-        std::mem::swap(&mut p.wall_contacts, &mut self.next_wall_contacts);
+        self.row_lengths_known = true;
     }
 
     fn report(&mut self, recorder: &mut dyn Recorder) {
@@ -238,7 +255,7 @@ impl CpuStepper {
         let kept = self.state.particles.len();
         self.state.insert_inflow(&self.world, &mut self.warnings);
         if kept != before || self.state.particles.len() != kept {
-            self.neighbours.invalidate();
+            self.particles_changed();
         }
         lap(&mut self.timings.inflow_outflow);
         self.neighbours.update(&self.state.particles.position, &self.world.grid);
