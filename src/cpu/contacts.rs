@@ -257,26 +257,28 @@ fn wall_contact_radius(prim: &WallPrimitive, radius: f32) -> f32 {
 const PREFETCH_AHEAD: usize = 4;
 const PREFETCH_UNKNOWN_SLOTS: usize = 8;
 
-/// Asks the cache for `count` elements of `rows` from element `start` (nothing past the end).
-/// History rows are `contact_slots` × 48 B apart and only their front is read, a pattern the
-/// hardware prefetcher misses: profiles put a quarter of the step on the first load of a row.
-/// Every line asked for holds a line-fill buffer until it arrives, so asking for more than is
-/// read slows the pass down (the fill buffers, not arithmetic, bound it).
-fn prefetch<T>(rows: &[T], start: usize, count: usize) {
+/// Asks the cache for the `count` elements from `first`, rows of a history array that will be
+/// read or written soon. History rows are `contact_slots` × 48 B apart and only their front is
+/// used, a pattern the hardware prefetcher misses: profiles put a quarter of the step on the
+/// first load of a row, and as much again on stores waiting for the lines of the new row. Every
+/// line asked for holds a line-fill buffer until it arrives, so asking for more than is used
+/// slows the pass down (the fill buffers, not arithmetic, bound it).
+fn prefetch<T>(first: *const T, count: usize) {
     #[cfg(target_arch = "x86_64")]
     {
         use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
-        let begin = rows.as_ptr().wrapping_add(start.min(rows.len())) as *const i8;
-        let end = (rows.as_ptr_range().end as *const i8).min(begin.wrapping_add(count * size_of::<T>()));
+        let begin = first as *const i8;
+        let end = begin.wrapping_add(count * size_of::<T>());
         let mut line = begin;
         while line < end {
-            // SAFETY: a prefetch is a hint; it never faults and reads nothing into the program.
+            // SAFETY: a prefetch is a hint; it never faults (not even past an allocation's end)
+            // and reads nothing into the program.
             unsafe { _mm_prefetch::<_MM_HINT_T0>(line) };
             line = line.wrapping_add(64);
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
-    let _ = (rows, start, count);
+    let _ = (first, count);
 }
 
 /// Working memory of the contact pass, reused from particle to particle (only the front it
@@ -322,20 +324,19 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
     let mass = inp.velocity[i].w;
     let omega = inp.angular_velocity[i].truncate();
     let material = inp.material[i] as usize;
-    // The particle-contact row of a particle a few ahead will be needed soon, and this one's wall
-    // row after its particle contacts: ask for them now (see `prefetch`).
-    let ahead = i + PREFETCH_AHEAD;
+    // The particle-contact rows, old and new, of a particle a few ahead will be needed soon, and
+    // this one's wall row after its particle contacts: ask for them now (see `prefetch`). The new
+    // row lies beyond this particle's `out.contacts`, `slots` elements a particle.
     let ahead_held = match inp.row_lengths {
-        Some(summaries) => summaries.get(ahead).map_or(0, |s| s.contacts_held as usize),
+        Some(summaries) => summaries.get(i + PREFETCH_AHEAD).map_or(0, |s| s.contacts_held as usize),
         None => PREFETCH_UNKNOWN_SLOTS,
     };
-    prefetch(inp.contacts, ahead * slots, ahead_held);
+    prefetch(inp.contacts.as_ptr().wrapping_add((i + PREFETCH_AHEAD) * slots), ahead_held);
+    prefetch(out.contacts.as_ptr().wrapping_add(PREFETCH_AHEAD * slots), ahead_held + 1);
     let (held, wall_held) = row_lengths(inp, i, out.wall_contacts);
-    prefetch(out.wall_contacts, 0, wall_held);
+    prefetch(out.wall_contacts.as_ptr(), wall_held);
     // Rows are packed from the front.
     let old = &inp.contacts[i * slots..i * slots + held];
-    scratch.old_wall[..wall_held].copy_from_slice(&out.wall_contacts[..wall_held]);
-    let old_wall = &scratch.old_wall[..wall_held];
     let mut summary = ContactSummary::default();
     let mut force = Vec3::ZERO;
     let mut torque = Vec3::ZERO;
@@ -457,6 +458,8 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
     // or a bridge's reach of it. The nearest MAX_WALL_CANDIDATES are kept, sorted nearest first,
     // faces before edges before vertices, then by primitive: a fixed order makes the
     // de-duplication deterministic.
+    scratch.old_wall[..wall_held].copy_from_slice(&out.wall_contacts[..wall_held]);
+    let old_wall = &scratch.old_wall[..wall_held];
     let wall_table =
         |prim: &WallPrimitive| &inp.wall_table[material * params.num_wall_materials as usize + prim.material as usize];
     let bridge_reach = old_wall
