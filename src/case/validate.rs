@@ -403,14 +403,14 @@ pub fn validate(case: &Case, file: &str) -> Result<(), InputError> {
         c.finite_vec(&format!("{f}.velocity"), &inflow.velocity)?;
         c.non_negative(&format!("{f}.velocity_spread"), inflow.velocity_spread)?;
     }
-    if let Some(slots) = case.numerics.contact_slots {
-        if !(1..=1024).contains(&slots) {
-            return Err(c.fail(
-                "numerics.contact_slots",
-                format!("{slots} is outside 1..=1024"),
-                "leave it out for the default from the size ratio, or give the most contacts one particle can have",
-            ));
-        }
+    if let Some(slots) = case.numerics.contact_slots
+        && !(1..=1024).contains(&slots)
+    {
+        return Err(c.fail(
+            "numerics.contact_slots",
+            format!("{slots} is outside 1..=1024"),
+            "leave it out for the default from the size ratio, or give the most contacts one particle can have",
+        ));
     }
     c.at_least_one(
         "numerics.reorder_interval",

@@ -46,7 +46,7 @@ pub fn list_adapters() -> Vec<AdapterReport> {
                 device_type: format!("{:?}", info.device_type),
                 driver: format!("{} {}", info.driver, info.driver_info).trim().to_string(),
                 is_software: info.device_type == wgpu::DeviceType::Cpu,
-                max_storage_buffer_binding: limits.max_storage_buffer_binding_size as u64,
+                max_storage_buffer_binding: limits.max_storage_buffer_binding_size,
                 max_buffer_size: limits.max_buffer_size,
                 max_storage_buffers_per_stage: limits.max_storage_buffers_per_shader_stage,
                 max_workgroups_per_dimension: limits.max_compute_workgroups_per_dimension,

@@ -115,7 +115,7 @@ pub struct GpuStepper {
 impl GpuStepper {
     pub fn new(ctx: GpuContext, world: Arc<World>, state: SimState) -> Result<Self> {
         let limits = ctx.device.limits();
-        let max_binding = limits.max_storage_buffer_binding_size as u64;
+        let max_binding = limits.max_storage_buffer_binding_size;
         let slot_bytes = world.particle_estimate.max(state.particles.len()) as u64
             * world.contact_slots() as u64
             * size_of::<ContactSlot>() as u64;
