@@ -87,23 +87,20 @@ impl Particles {
     }
 
     /// Reorders every array (history rows included) so that new index k holds old `order[k]`.
+    /// In place, cycle by cycle: a copy of the arrays (1.3 kB a particle with the history rows)
+    /// cost fresh pages every reorder, 27-36 ms for the 50,625 spheres of the settle, where a
+    /// settled bed's order barely changes and most particles stay where they are.
     pub fn permute(&mut self, order: &[u32], contact_slots: usize, wall_slots: usize) {
-        fn gather<T: Copy>(v: &mut Vec<T>, order: &[u32], row: usize) {
-            let mut out = Vec::with_capacity(v.len());
-            for &i in order {
-                out.extend_from_slice(&v[i as usize * row..(i as usize + 1) * row]);
-            }
-            *v = out;
-        }
-        gather(&mut self.position, order, 1);
-        gather(&mut self.velocity, order, 1);
-        gather(&mut self.angular_velocity, order, 1);
-        gather(&mut self.force, order, 1);
-        gather(&mut self.torque, order, 1);
-        gather(&mut self.material, order, 1);
-        gather(&mut self.id, order, 1);
-        gather(&mut self.contacts, order, contact_slots);
-        gather(&mut self.wall_contacts, order, wall_slots);
+        let mut placed = vec![false; order.len()];
+        permute_rows(&mut self.position, order, 1, &mut placed);
+        permute_rows(&mut self.velocity, order, 1, &mut placed);
+        permute_rows(&mut self.angular_velocity, order, 1, &mut placed);
+        permute_rows(&mut self.force, order, 1, &mut placed);
+        permute_rows(&mut self.torque, order, 1, &mut placed);
+        permute_rows(&mut self.material, order, 1, &mut placed);
+        permute_rows(&mut self.id, order, 1, &mut placed);
+        permute_rows(&mut self.contacts, order, contact_slots, &mut placed);
+        permute_rows(&mut self.wall_contacts, order, wall_slots, &mut placed);
     }
 
     pub fn kinetic_energy(&self) -> f64 {
@@ -144,5 +141,56 @@ impl Particles {
 
     pub fn total_mass(&self) -> f64 {
         self.velocity.iter().map(|v| v.w as f64).fold(0.0, |total, m| total + m)
+    }
+}
+
+/// Moves row `order[k]` of `v` (rows of `row` elements) to row k, in place: each cycle of the
+/// permutation is followed from its first row, which waits in a temporary. `placed` is scratch.
+fn permute_rows<T: Copy>(v: &mut [T], order: &[u32], row: usize, placed: &mut [bool]) {
+    placed.fill(false);
+    let mut waiting = Vec::with_capacity(row);
+    for start in 0..order.len() {
+        if placed[start] {
+            continue;
+        }
+        waiting.clear();
+        waiting.extend_from_slice(&v[start * row..(start + 1) * row]);
+        let mut k = start;
+        loop {
+            placed[k] = true;
+            let from = order[k] as usize;
+            if from == start {
+                v[k * row..(k + 1) * row].copy_from_slice(&waiting);
+                break;
+            }
+            v.copy_within(from * row..(from + 1) * row, k * row);
+            k = from;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::sizes::Rng;
+
+    #[test]
+    fn rows_permuted_in_place_equal_the_gathered_rows() {
+        let mut rng = Rng::new(11);
+        for (n, row) in [(1, 1), (2, 3), (1000, 1), (1000, 16)] {
+            // Mostly in place with some long cycles, as after a reorder of a moving bed.
+            let mut order: Vec<u32> = (0..n as u32).collect();
+            for k in 0..n {
+                if rng.uniform() < 0.3 {
+                    order.swap(k, (rng.uniform() * n as f64) as usize % n);
+                }
+            }
+            let v: Vec<u32> = (0..(n * row) as u32).collect();
+            let gathered: Vec<u32> =
+                order.iter().flat_map(|&k| v[k as usize * row..(k as usize + 1) * row].iter().copied()).collect();
+            let mut in_place = v.clone();
+            permute_rows(&mut in_place, &order, row, &mut vec![false; n]);
+            assert_eq!(in_place, gathered, "{n} rows of {row}");
+        }
     }
 }
