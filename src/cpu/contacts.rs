@@ -681,7 +681,7 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
     if kept < wall_slots && kept != wall_held {
         out.wall_contacts[kept].primitive = EMPTY_SLOT;
     }
-    summary.contacts_held = used.min(slots) as u32;
+    summary.contacts_held = used as u32;
     summary.wall_contacts_held = kept as u32;
     *out.force = force.extend(liquid);
     *out.torque = torque.extend(0.0);
