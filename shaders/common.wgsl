@@ -71,10 +71,7 @@ struct ContactSlot {
     tangential_spring: vec3<f32>,
     partner: u32,
     rolling_torque: vec3<f32>,
-    bridge_volume: f32,
     liquid_given: f32,
-    bridge_pending: u32,
-    _pad: array<u32, 2>,
 }
 
 struct WallContactSlot {

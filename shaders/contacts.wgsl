@@ -249,7 +249,7 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
                     continue;
                 }
                 let partner = id[j];
-                var history = ContactSlot(vec3<f32>(0.0), EMPTY_SLOT, vec3<f32>(0.0), 0.0, 0.0, 0u, array<u32, 2>(0u, 0u));
+                var history = ContactSlot(vec3<f32>(0.0), EMPTY_SLOT, vec3<f32>(0.0), 0.0);
                 var has_history = false;
                 var found_at = 0u;
                 for (var s = 0u; s < old_count; s += 1u) {
@@ -266,8 +266,9 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
                 let distance = sqrt(distance2);
                 let normal = d / distance;
                 let gap = distance - reach;
-                var bridge_volume = history.bridge_volume;
-                if history.bridge_pending != 0u {
+                // Both shares: this side's and the partner's (none in the step the bridge forms).
+                var bridge_volume = 0.0;
+                if has_history && table.bridge_law != BRIDGE_NONE {
                     bridge_volume = history.liquid_given + partner_liquid_given(j, id[i]);
                 }
                 if !touching && gap >= rupture_distance(bridge_volume, table.contact_angle) {
@@ -303,17 +304,17 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
                 force += bridge.force;
                 torque += r.torque;
                 if used < slots {
-                    // A new contact of a wet pair forms a bridge; its share is scaled below.
+                    // A new contact of a wet pair forms a bridge; its share is scaled below and
+                    // stored negated until then.
                     let forms = !has_history && table.bridge_law != BRIDGE_NONE;
-                    var slot = ContactSlot(r.tangential_spring, partner, r.rolling_torque, bridge_volume,
-                                           history.liquid_given, 0u, array<u32, 2>(0u, 0u));
+                    var share = 0.0;
+                    var given = history.liquid_given;
                     if forms {
-                        slot.bridge_volume = 0.0;
-                        slot.liquid_given = bridge_share(radius, pj.w);
-                        slot.bridge_pending = 1u;
-                        new_bridge_shares += slot.liquid_given;
+                        share = bridge_share(radius, pj.w);
+                        given = -share;
                     }
-                    contacts_new[row + used] = slot;
+                    new_bridge_shares += share;
+                    contacts_new[row + used] = ContactSlot(r.tangential_spring, partner, r.rolling_torque, given);
                     if has_history {
                         carried[found_at / 32u] |= 1u << (found_at % 32u);
                     }
@@ -462,8 +463,8 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
     let liquid_scale = free_liquid / max(new_bridge_shares, 1.0);
     var liquid = free_liquid;
     for (var s = 0u; s < used; s += 1u) {
-        if contacts_new[row + s].bridge_pending != 0u {
-            let given = contacts_new[row + s].liquid_given * liquid_scale;
+        if contacts_new[row + s].liquid_given < 0.0 {
+            let given = contacts_new[row + s].liquid_given * -liquid_scale;
             contacts_new[row + s].liquid_given = given;
             liquid -= given;
         }

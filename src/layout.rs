@@ -125,26 +125,15 @@ pub struct ContactSlot {
     pub partner: u32,
     /// Elastic rolling torque of the EPSD model [N m].
     pub rolling_torque: [f32; 3],
-    /// Liquid volume of the bridge, both particles' shares [m^3]; 0 while `bridge_pending`.
-    pub bridge_volume: f32,
-    /// Liquid this particle gave the bridge [m^3]; it gets it back when the bridge ruptures.
+    /// Liquid this particle gave the bridge [m^3]; it gets it back when the bridge ruptures. The
+    /// bridge holds this plus the partner's share, read from the partner's row (32 bytes a slot:
+    /// a dry bed's contact pass is bound by the history rows it moves).
     pub liquid_given: f32,
-    /// Non-zero in the step the bridge formed: the partner's share is read from its row next step.
-    pub bridge_pending: u32,
-    pub _pad: [u32; 2],
 }
 
 impl Default for ContactSlot {
     fn default() -> Self {
-        ContactSlot {
-            tangential_spring: [0.0; 3],
-            partner: EMPTY_SLOT,
-            rolling_torque: [0.0; 3],
-            bridge_volume: 0.0,
-            liquid_given: 0.0,
-            bridge_pending: 0,
-            _pad: [0; 2],
-        }
+        ContactSlot { tangential_spring: [0.0; 3], partner: EMPTY_SLOT, rolling_torque: [0.0; 3], liquid_given: 0.0 }
     }
 }
 

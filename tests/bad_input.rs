@@ -785,7 +785,7 @@ fn blow_up_keeps_the_earlier_checkpoint() {
         panic!("no checkpoint.bin after a blow-up at t = {time} s with checkpoints every 0.01 s: {e}\n{stderr}")
     });
     assert!(bytes.len() > 16);
-    assert_eq!(&bytes[..8], b"GFCKPT1\n", "not a granflow checkpoint");
+    assert_eq!(&bytes[..8], b"GFCKPT2\n", "not a granflow checkpoint");
     let header_len = u64::from_le_bytes(bytes[8..16].try_into().unwrap()) as usize;
     let header: Value = serde_json::from_slice(&bytes[16..16 + header_len]).expect("the checkpoint header is JSON");
     let saved = header["time"].as_f64().expect("a time in the checkpoint header");
@@ -793,6 +793,25 @@ fn blow_up_keeps_the_earlier_checkpoint() {
         saved > 0.0 && saved < time,
         "the checkpoint (t = {saved} s) is not from before the blow-up (t = {time} s)"
     );
+}
+
+/// A checkpoint of an older state layout (format 1 had 48-byte contact slots) is refused by name,
+/// with what to do, and left as it was.
+#[test]
+fn resume_refuses_a_checkpoint_of_another_format() {
+    let s = Scratch::new("resume_refuses_a_checkpoint_of_another_format");
+    blow_up(&s, &soft_case(0.01));
+    let checkpoint = s.out().join("checkpoint.bin");
+    let mut bytes = std::fs::read(&checkpoint).expect("a checkpoint before the blow-up");
+    bytes[6] = b'1';
+    std::fs::write(&checkpoint, &bytes).unwrap();
+    let o = granflow(&["run", "--resume", s.out().to_str().unwrap(), "--backend", "cpu"]);
+    let stderr = text(&o.stderr);
+    assert!(!o.status.success(), "an old checkpoint was resumed:\n{stderr}");
+    assert!(stderr.contains("checkpoint.bin") && stderr.contains("checkpoint format 1"), "{stderr}");
+    assert!(stderr.contains("reads format 2") && stderr.contains("rerun the case"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(std::fs::read(&checkpoint).unwrap(), bytes, "the refused checkpoint was changed");
 }
 
 #[test]

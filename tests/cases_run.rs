@@ -72,7 +72,7 @@ fn inflow_rate_outflow_and_outputs() {
         assert!(out.join(format!("vtk/particles_{f:06}.vtp")).exists());
     }
     assert!(out.join("vtk/wall_00_plate.vtp").exists());
-    assert!(std::fs::read(out.join("checkpoint.bin")).unwrap().starts_with(b"GFCKPT1\n"));
+    assert!(std::fs::read(out.join("checkpoint.bin")).unwrap().starts_with(b"GFCKPT2\n"));
     // A second run into the same directory must not overwrite it silently.
     let (ok, _, stderr) = granflow(&["run", case.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert!(!ok && stderr.contains("already holds a run"), "{stderr}");

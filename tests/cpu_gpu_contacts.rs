@@ -26,11 +26,10 @@ fn close(a: Vec3, b: Vec3, scale: f32) -> bool {
 struct Held {
     pairs: usize,
     wall_pairs: usize,
-    /// Particle bridges: active, just formed (pending), holding separated spheres.
+    /// Particle bridges: carried over (each side reads its partner's share), formed in this pass,
+    /// holding separated spheres.
     bridges: usize,
-    /// Bridges formed in this pass, and formed in the last (their partner's share read now).
-    pending: usize,
-    resolved: usize,
+    formed: usize,
     separated: usize,
     wall_bridges: usize,
 }
@@ -39,7 +38,7 @@ struct Held {
 fn one_contact_pass_matches_the_cpu() {
     let Some(ctx) = gpu_or_skip() else { return };
     let held = compare_one_pass(&ctx, None);
-    assert_eq!(held.bridges + held.pending + held.wall_bridges, 0, "a dry pack has no bridges");
+    assert_eq!(held.bridges + held.formed + held.wall_bridges, 0, "a dry pack has no bridges");
 }
 
 /// Moist material (5 wt %, σ = 0.072 N/m, θ = 10° on the particles, 20° on the walls): bridges
@@ -54,7 +53,7 @@ fn one_moist_contact_pass_matches_the_cpu() {
         eprintln!("{law}: {held:?}");
         // Bridges forming in the pass itself are covered by the trajectory test (tests/cpu_gpu_steps.rs):
         // from a state just after a contact pass, positions have not moved.
-        assert!(held.bridges > 100 && held.resolved > 0, "{law}: bridges active and just formed");
+        assert!(held.bridges > 100, "{law}: bridges active");
         assert!(held.separated > 0, "{law}: bridges holding separated spheres");
         assert!(held.wall_bridges > 0, "{law}: wall bridges");
     }
@@ -185,15 +184,16 @@ fn compare_one_pass(ctx: &GpuContext, moisture: Option<serde_json::Value>) -> He
             gpu.force[i].w
         );
         let (c, g) = (row(&contacts), row(&gpu.contacts));
+        let old_partners: Vec<u32> = row(&p.contacts).iter().map(|s| s.partner).collect();
         assert_eq!(c.len(), g.len(), "contacts of {i}");
         for (a, b) in c.iter().zip(&g) {
-            assert_eq!((a.partner, a.bridge_pending), (b.partner, b.bridge_pending));
+            assert_eq!(a.partner, b.partner);
             let bridge_close = |x: f32, y: f32| (x - y).abs() <= 1e-5 * x.abs().max(y.abs());
-            assert!(bridge_close(a.bridge_volume, b.bridge_volume), "bridge of {i}-{}: {a:?} {b:?}", a.partner);
             assert!(bridge_close(a.liquid_given, b.liquid_given), "liquid given {i}-{}: {a:?} {b:?}", a.partner);
-            if a.bridge_pending != 0 {
-                held.pending += 1;
-            } else if a.bridge_volume > 0.0 {
+            assert!(a.liquid_given >= 0.0 && b.liquid_given >= 0.0, "a new bridge's share left unscaled: {a:?} {b:?}");
+            if a.liquid_given > 0.0 && !old_partners.contains(&a.partner) {
+                held.formed += 1;
+            } else if a.liquid_given > 0.0 {
                 held.bridges += 1;
                 let j = p.id.iter().position(|&id| id == a.partner).unwrap();
                 if p.position[i].truncate().distance(p.position[j].truncate()) > p.position[i].w + p.position[j].w {
@@ -213,7 +213,6 @@ fn compare_one_pass(ctx: &GpuContext, moisture: Option<serde_json::Value>) -> He
             );
         }
         held.pairs += c.len();
-        held.resolved += row(&p.contacts).iter().filter(|s| s.bridge_pending != 0).count();
         let wrow = |v: &[WallContactSlot]| {
             v[i * wall_slots..(i + 1) * wall_slots]
                 .iter()

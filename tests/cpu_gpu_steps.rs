@@ -200,7 +200,7 @@ fn moist_trajectories_agree_with_the_cpu() {
     let (c, g) = (by_id(cpu.state()), by_id(gpu.state()));
     let worst = c.iter().zip(&g).map(|(a, b)| a.distance(*b)).fold(0.0f32, f32::max);
     let tolerance = 1e-3 * world.min_radius;
-    let bridges = |s: &SimState| s.particles.contacts_in_use().filter(|c| c.bridge_volume > 0.0).count();
+    let bridges = |s: &SimState| s.particles.contacts_in_use().filter(|c| c.liquid_given > 0.0).count();
     let (cpu_liquid, gpu_liquid) = (cpu.state().particles.liquid_total(), gpu.state().particles.liquid_total());
     println!(
         "moist: largest position difference {worst:.3e} m (tolerance {tolerance:.1e} m); bridges cpu {} gpu {}; \

@@ -78,11 +78,7 @@ fn wgsl_structs_mirror_the_rust_layouts() {
         ]
     );
     check_mirror!(m, WallPrimitive, [a, kind, b, wall, c, material, surface_velocity, _pad0, angular_velocity, _pad1]);
-    check_mirror!(
-        m,
-        ContactSlot,
-        [tangential_spring, partner, rolling_torque, bridge_volume, liquid_given, bridge_pending, _pad]
-    );
+    check_mirror!(m, ContactSlot, [tangential_spring, partner, rolling_torque, liquid_given]);
     check_mirror!(
         m,
         WallContactSlot,

@@ -61,7 +61,8 @@ fn two_moist_spheres_settle_at_the_equilibrium_overlap() {
             table.model
         );
         assert!(((overlap / expected) - 1.0).abs() < 0.01, "{law}: overlap {overlap:e}, expected {expected:e}");
-        assert!(p.contacts[0].bridge_volume == volume, "the bridge holds both shares");
+        assert!(p.bridge_volume(0, p.id[1]) == volume, "the bridge holds both shares");
+        assert!(p.bridge_volume(1, p.id[0]) == volume, "both sides see the same bridge");
     }
 }
 
@@ -80,7 +81,8 @@ fn bridge_ruptures_at_the_critical_separation() {
         let liquid = a.liquid;
         let mut s = stepper(&world, &[a, b], 1);
         step(&mut s, 2);
-        let volume = s.state().particles.contacts[0].bridge_volume;
+        let p = &s.state().particles;
+        let volume = p.bridge_volume(0, p.id[1]);
         assert!(volume > 0.0, "a bridge formed");
         let speed = 0.5f32;
         for (k, sign) in [(0usize, -1.0f32), (1, 1.0)] {

@@ -21,7 +21,7 @@ use crate::physics::wall_geometry::{
 };
 use crate::physics::{normal_force, rolling_torque, tangential_force};
 use crate::world::World;
-use crate::world::particles::{Particles, sphere_inertia};
+use crate::world::particles::{Particles, liquid_given_to, sphere_inertia};
 use glam::{Vec3, Vec4};
 
 /// Read-only inputs of the contact pass.
@@ -177,12 +177,6 @@ fn bridge_force(
         *damping_work += work_share * viscous * approach_speed * dt;
     }
     normal * (capillary - viscous)
-}
-
-/// The liquid share a bridge gave, found in the partner's history row (0 if the partner could not
-/// store the contact).
-fn partner_liquid_given(row: &[ContactSlot], id: u32) -> f32 {
-    occupied(row, |s| s.partner).iter().find(|s| s.partner == id).map_or(0.0, |s| s.liquid_given)
 }
 
 /// Velocity of a wall surface at point q.
@@ -369,12 +363,13 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
         let distance = distance2.sqrt();
         let normal = d / distance;
         let gap = distance - reach;
-        // A bridge formed last step learns the partner's share now (both sides add the
-        // same two numbers, so they agree exactly).
-        let bridge_volume = if history.bridge_pending != 0 {
-            history.liquid_given + partner_liquid_given(&inp.contacts[j * slots..(j + 1) * slots], inp.id[i])
+        // A bridge holds both shares: this side's from its history, the partner's from the
+        // partner's row (both sides add the same two numbers, so they agree exactly). It has
+        // no volume in the step it forms, while the shares are fixed.
+        let bridge_volume = if found.is_some() && table.bridge_law != BRIDGE_NONE {
+            history.liquid_given + liquid_given_to(&inp.contacts[j * slots..(j + 1) * slots], inp.id[i])
         } else {
-            history.bridge_volume
+            0.0
         };
         if !touching && gap >= rupture_distance(bridge_volume, table.contact_angle) {
             continue;
@@ -431,20 +426,17 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
         torque += result.torque;
         if used < slots {
             // A new contact of a wet pair forms a bridge: its share of this particle's
-            // liquid is fixed below, once every bridge formed this step is known.
+            // liquid is fixed below, once every bridge formed this step is known; until then
+            // it is stored negated, which marks the slot (a share is never zero).
             let forms = found.is_none() && table.bridge_law != BRIDGE_NONE;
+            let share = if forms { bridge_share(radius, pj.w) } else { 0.0 };
+            new_bridge_shares += share;
             out.contacts[used] = ContactSlot {
                 tangential_spring: result.tangential_spring.into(),
                 partner,
                 rolling_torque: result.rolling_torque.into(),
-                bridge_volume: if forms { 0.0 } else { bridge_volume },
-                liquid_given: if forms { bridge_share(radius, pj.w) } else { history.liquid_given },
-                bridge_pending: u32::from(forms),
-                _pad: [0; 2],
+                liquid_given: if forms { -share } else { history.liquid_given },
             };
-            if forms {
-                new_bridge_shares += out.contacts[used].liquid_given;
-            }
             if let Some(n) = found_at {
                 carried[n / 32] |= 1 << (n % 32);
             }
@@ -575,8 +567,8 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
     let liquid_scale = free_liquid / new_bridge_shares.max(1.0);
     let mut liquid = free_liquid;
     for slot in &mut out.contacts[..used] {
-        if slot.bridge_pending != 0 {
-            slot.liquid_given *= liquid_scale;
+        if slot.liquid_given < 0.0 {
+            slot.liquid_given *= -liquid_scale;
             liquid -= slot.liquid_given;
         }
     }

@@ -12,7 +12,9 @@ use serde::{Deserialize, Serialize};
 use std::io;
 use std::path::Path;
 
-const MAGIC: &[u8; 8] = b"GFCKPT1\n";
+/// The version digit changes whenever a state struct's layout does (format 2: 32-byte
+/// `ContactSlot`), so an old checkpoint is refused with a clear message, not misread.
+const MAGIC: &[u8; 8] = b"GFCKPT2\n";
 
 #[derive(Serialize, Deserialize)]
 struct Header {
@@ -97,8 +99,17 @@ fn take<T: Pod>(bytes: &mut &[u8], count: usize, path: &Path) -> io::Result<Vec<
 /// Reads a checkpoint; the slot counts must match the case it resumes.
 pub fn read(path: &Path, contact_slots: usize, wall_slots: usize) -> io::Result<(SimState, Progress)> {
     let data = std::fs::read(path).map_err(|e| io::Error::new(e.kind(), format!("{}: {e}", path.display())))?;
-    if data.len() < 16 || &data[..8] != MAGIC {
+    if data.len() < 16 || data[..6] != MAGIC[..6] {
         return Err(invalid(path, "not a granflow checkpoint"));
+    }
+    if data[..8] != MAGIC[..] {
+        return Err(invalid(
+            path,
+            &format!(
+                "checkpoint format {} was written by another granflow version; this one reads format {}: rerun the case from its start",
+                data[6] as char, MAGIC[6] as char
+            ),
+        ));
     }
     let json_len = u64::from_le_bytes(data[8..16].try_into().unwrap()) as usize;
     let mut rest = &data[16..];
@@ -126,6 +137,12 @@ pub fn read(path: &Path, contact_slots: usize, wall_slots: usize) -> io::Result<
         contacts: take(&mut rest, n * contact_slots, path)?,
         wall_contacts: take(&mut rest, n * wall_slots, path)?,
     };
+    if !rest.is_empty() {
+        return Err(invalid(
+            path,
+            "checkpoint holds more data than its header describes; rerun the case from its start",
+        ));
+    }
     let state = SimState {
         time: header.time,
         step: header.step,

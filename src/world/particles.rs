@@ -8,6 +8,12 @@ pub fn sphere_inertia(mass: f32, radius: f32) -> f32 {
     0.4 * mass * radius * radius
 }
 
+/// The liquid that the particle owning history `row` gave its bridge with particle `partner`
+/// [m^3] (0 when the row holds no such contact). A bridge holds both sides' shares.
+pub fn liquid_given_to(row: &[ContactSlot], partner: u32) -> f32 {
+    row.iter().take_while(|s| s.partner != EMPTY_SLOT).find(|s| s.partner == partner).map_or(0.0, |s| s.liquid_given)
+}
+
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Particles {
     /// xyz: centre [m]; w: radius [m].
@@ -125,6 +131,16 @@ impl Particles {
         let particle_bridges = given(&mut self.contacts_in_use().map(|c| c.liquid_given));
         let wall_bridges = given(&mut self.wall_contacts_in_use().map(|c| c.bridge_volume));
         free + particle_bridges + wall_bridges
+    }
+
+    /// Liquid volume of particle `i`'s bridge with the particle of id `partner` [m^3]: its share
+    /// plus the partner's, summed in the order the contact pass sums them.
+    pub fn bridge_volume(&self, i: usize, partner: u32) -> f32 {
+        let slots = self.contacts.len() / self.len().max(1);
+        let row = |k: usize| &self.contacts[k * slots..(k + 1) * slots];
+        let partner_share =
+            self.id.iter().position(|&id| id == partner).map_or(0.0, |j| liquid_given_to(row(j), self.id[i]));
+        liquid_given_to(row(i), partner) + partner_share
     }
 
     /// The occupied slots of every particle-particle history row.
