@@ -2,7 +2,7 @@
 
 use crate::cpu::contacts::occupied;
 use crate::layout::{ContactSummary, WALL_PARTNER};
-use crate::record::Recorder;
+use crate::record::{Recorder, StepWork};
 use crate::world::World;
 use crate::world::inflow::{InflowProgress, feed, owing};
 use crate::world::particles::{NewParticle, Particles};
@@ -134,19 +134,86 @@ impl SimState {
     }
 }
 
+/// Particles a chunk of `PassTotals::of`: fixed, so that the sums do not depend on the threads.
+const TOTALS_CHUNK: usize = 4096;
+
+/// What a contact pass's per-particle summaries add up to, with the checks of the state after it:
+/// one pass over the particles in fixed chunks, each summed in order and the chunks summed in
+/// order, parallel yet the same at any thread count.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PassTotals {
+    pub work: StepWork,
+    pub overflow: Overflow,
+    /// Elastic energy in all contacts [J].
+    pub elastic_energy: f64,
+    /// Largest overlap / radius, and the first particle (index) that has it.
+    pub max_overlap_ratio: f32,
+    pub deepest: usize,
+    /// The first particle (index) with a non-finite position or velocity.
+    pub non_finite: Option<usize>,
+    /// The particles whose wall rows hold new contacts (impacts), ascending.
+    pub impact_rows: Vec<usize>,
+}
+
+impl PassTotals {
+    pub fn of(particles: &Particles, summaries: &[ContactSummary]) -> PassTotals {
+        let chunks: Vec<PassTotals> = summaries
+            .par_chunks(TOTALS_CHUNK)
+            .enumerate()
+            .map(|(c, chunk)| {
+                let first = c * TOTALS_CHUNK;
+                let mut t = PassTotals::default();
+                for (k, s) in chunk.iter().enumerate() {
+                    let i = first + k;
+                    t.work.particle_damping += s.particle_damping as f64;
+                    t.work.particle_sliding += s.particle_sliding as f64;
+                    t.work.wall_damping += s.wall_damping as f64;
+                    t.work.wall_sliding += s.wall_sliding as f64;
+                    t.overflow.contact += s.contact_overflow as u64;
+                    t.overflow.wall += s.wall_overflow as u64;
+                    t.elastic_energy += s.elastic_energy as f64;
+                    if s.max_overlap_ratio > t.max_overlap_ratio {
+                        t.max_overlap_ratio = s.max_overlap_ratio;
+                        t.deepest = i;
+                    }
+                    if t.non_finite.is_none()
+                        && !(particles.position[i].is_finite() && particles.velocity[i].is_finite())
+                    {
+                        t.non_finite = Some(i);
+                    }
+                    if s.new_wall_contacts > 0 {
+                        t.impact_rows.push(i);
+                    }
+                }
+                t
+            })
+            .collect();
+        chunks.into_iter().fold(PassTotals::default(), |mut total, t| {
+            total.work.particle_damping += t.work.particle_damping;
+            total.work.particle_sliding += t.work.particle_sliding;
+            total.work.wall_damping += t.work.wall_damping;
+            total.work.wall_sliding += t.work.wall_sliding;
+            total.overflow.contact += t.overflow.contact;
+            total.overflow.wall += t.overflow.wall;
+            total.elastic_energy += t.elastic_energy;
+            if t.max_overlap_ratio > total.max_overlap_ratio {
+                total.max_overlap_ratio = t.max_overlap_ratio;
+                total.deepest = t.deepest;
+            }
+            total.non_finite = total.non_finite.or(t.non_finite);
+            total.impact_rows.extend(t.impact_rows);
+            total
+        })
+    }
+}
+
 impl SimState {
-    /// Takes in the per-particle summaries of a step: overflows, deepest overlap, elastic energy.
-    pub fn absorb_summaries(&mut self, summaries: &[ContactSummary]) {
-        let mut worst = 0.0f32;
-        let mut elastic = 0.0f64;
-        for s in summaries {
-            self.overflow.contact += s.contact_overflow as u64;
-            self.overflow.wall += s.wall_overflow as u64;
-            elastic += s.elastic_energy as f64;
-            worst = worst.max(s.max_overlap_ratio);
-        }
-        self.max_overlap_ratio = worst;
-        self.elastic_energy = elastic;
+    /// Takes in a pass's totals: overflows, deepest overlap, elastic energy.
+    pub fn absorb(&mut self, totals: &PassTotals) {
+        self.overflow.contact += totals.overflow.contact;
+        self.overflow.wall += totals.overflow.wall;
+        self.max_overlap_ratio = totals.max_overlap_ratio;
+        self.elastic_energy = totals.elastic_energy;
     }
 }
 
@@ -154,11 +221,15 @@ impl SimState {
 pub const BLOWUP_OVERLAP: f32 = 0.05;
 
 /// Stops a run whose state is no longer physical, saying where and what to change.
-pub fn check_blowup(world: &World, state: &SimState, summaries: &[ContactSummary]) -> Result<(), Blowup> {
+pub fn check_blowup(
+    world: &World,
+    state: &SimState,
+    summaries: &[ContactSummary],
+    totals: &PassTotals,
+) -> Result<(), Blowup> {
     let p = &state.particles;
-    let bad = p.position.iter().zip(&p.velocity).position(|(x, v)| !x.is_finite() || !v.is_finite());
     let dt = world.params.dt;
-    if let Some(i) = bad {
+    if let Some(i) = totals.non_finite {
         return Err(Blowup {
             kind: StopKind::BlewUp,
             time: state.time,
@@ -172,8 +243,8 @@ pub fn check_blowup(world: &World, state: &SimState, summaries: &[ContactSummary
             position: p.position[i].truncate(),
         });
     }
-    if state.max_overlap_ratio > BLOWUP_OVERLAP {
-        let i = summaries.iter().position(|s| s.max_overlap_ratio == state.max_overlap_ratio).unwrap();
+    if totals.max_overlap_ratio > BLOWUP_OVERLAP {
+        let i = totals.deepest;
         let s = &summaries[i];
         let partner = if s.max_overlap_partner & WALL_PARTNER != 0 {
             let prim = &world.walls.primitives[(s.max_overlap_partner & !WALL_PARTNER) as usize];

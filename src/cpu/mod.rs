@@ -7,9 +7,9 @@ pub mod contacts;
 
 use crate::grid::neighbours::VerletList;
 use crate::grid::{CellLists, counting_sort};
-use crate::layout::{ContactSlot, ContactSummary, WALL_NEW_CONTACT, WallContactSlot};
-use crate::record::{Recorder, StepWork, WallImpact};
-use crate::stepper::{Blowup, SimState, Stepper};
+use crate::layout::{ContactSlot, ContactSummary, WALL_NEW_CONTACT};
+use crate::record::{Recorder, WallImpact};
+use crate::stepper::{Blowup, PassTotals, SimState, Stepper, check_blowup};
 use crate::world::World;
 use crate::world::inflow::InflowProgress;
 use crate::world::particles::sphere_inertia;
@@ -194,23 +194,17 @@ impl CpuStepper {
         self.row_lengths_known = true;
     }
 
-    fn report(&mut self, recorder: &mut dyn Recorder) {
+    fn report(&mut self, recorder: &mut dyn Recorder, totals: &PassTotals) {
         let world = &*self.world;
         let p = &self.state.particles;
         let w = world.wall_slots();
         // Only the rows the contact pass counted new contacts in.
-        let new_contacts: Vec<(usize, WallContactSlot)> = self
-            .summaries
-            .iter()
-            .enumerate()
-            .filter(|(_, s)| s.new_wall_contacts > 0)
-            .flat_map(|(i, _)| {
-                occupied(&p.wall_contacts[i * w..(i + 1) * w], |s| s.primitive)
-                    .iter()
-                    .filter(|s| s.flags & WALL_NEW_CONTACT != 0)
-                    .map(move |s| (i, *s))
-            })
-            .collect();
+        let new_contacts = totals.impact_rows.iter().flat_map(|&i| {
+            occupied(&p.wall_contacts[i * w..(i + 1) * w], |s| s.primitive)
+                .iter()
+                .filter(|s| s.flags & WALL_NEW_CONTACT != 0)
+                .map(move |s| (i, s))
+        });
         for (i, slot) in new_contacts {
             let prim = &world.walls.primitives[slot.primitive as usize];
             let point = Vec3::from(slot.point);
@@ -228,8 +222,7 @@ impl CpuStepper {
             };
             recorder.wall_impact(self.state.time, &impact);
         }
-        recorder.step_work(self.state.time, &StepWork::from_summaries(&self.summaries));
-        self.state.absorb_summaries(&self.summaries);
+        recorder.step_work(self.state.time, &totals.work);
     }
 
     fn step_in_pool(&mut self, recorder: &mut dyn Recorder) -> Result<(), Blowup> {
@@ -264,8 +257,10 @@ impl CpuStepper {
         lap(&mut self.timings.contacts);
         self.half_kick(true);
         lap(&mut self.timings.integrate);
-        self.report(recorder);
-        let result = crate::stepper::check_blowup(&self.world, &self.state, &self.summaries);
+        let totals = PassTotals::of(&self.state.particles, &self.summaries);
+        self.report(recorder, &totals);
+        self.state.absorb(&totals);
+        let result = check_blowup(&self.world, &self.state, &self.summaries, &totals);
         lap(&mut self.timings.recording);
         result
     }

@@ -13,7 +13,7 @@ use super::reorder::{GpuReorder, RowGather};
 use super::shaders::{INFLOW, INTEGRATE, RECORD};
 use crate::layout::{ContactSlot, ContactSummary, ImpactEvent, InflowRegion, SimParams, WallContactSlot};
 use crate::record::{Recorder, StepWork, WallImpact};
-use crate::stepper::{Blowup, Clock, SimState, Stepper, StopKind, check_blowup};
+use crate::stepper::{Blowup, Clock, PassTotals, SimState, Stepper, StopKind, check_blowup};
 use crate::world::World;
 use crate::world::inflow::owing_region;
 use crate::world::particles::Particles;
@@ -443,9 +443,10 @@ impl GpuStepper {
             // The host holds the device's state now, also when a check below stops the run (a
             // second `state()` must not read and count the same steps again).
             self.device_ahead = false;
-            self.state.absorb_summaries(&summaries);
+            let totals = PassTotals::of(&self.state.particles, &summaries);
+            self.state.absorb(&totals);
             self.absorb_binning(&binning, self.steps_since_sync)?;
-            check_blowup(&self.world, &self.state, &summaries)?;
+            check_blowup(&self.world, &self.state, &summaries, &totals)?;
         }
         self.state.remove_outflow(&self.world);
         Ok(())

@@ -2,7 +2,7 @@
 //! new particle-wall contact (an impact) and the work done in contacts each step. Energy maps,
 //! microphones and sensors build on this seam.
 
-use crate::layout::{ContactSummary, ImpactEvent};
+use crate::layout::ImpactEvent;
 use glam::Vec3;
 
 /// A particle's first touch of a wall primitive.
@@ -55,17 +55,6 @@ pub struct StepWork {
 }
 
 impl StepWork {
-    pub fn from_summaries(summaries: &[ContactSummary]) -> StepWork {
-        let mut w = StepWork::default();
-        for s in summaries {
-            w.particle_damping += s.particle_damping as f64;
-            w.particle_sliding += s.particle_sliding as f64;
-            w.wall_damping += s.wall_damping as f64;
-            w.wall_sliding += s.wall_sliding as f64;
-        }
-        w
-    }
-
     pub fn total(&self) -> f64 {
         self.particle_damping + self.particle_sliding + self.wall_damping + self.wall_sliding
     }
