@@ -22,7 +22,7 @@
 // Particle-particle tables (num_materials²) followed by particle-wall tables (num_materials × num_wall_materials).
 @group(0) @binding(15) var<storage, read> contact_tables: array<ContactParams>;
 @group(0) @binding(16) var<storage, read> primitives: array<WallPrimitive>;
-// Packed by `gpu::walls::pack_wall_cells`: [n_analytic, analytic..., triangle cell offsets (cells + 1)..., items...].
+// Packed by `gpu::contact_pass::pack_wall_cells`: [cell offsets (cells + 1)..., primitives...].
 @group(0) @binding(17) var<storage, read> wall_cells: array<u32>;
 
 const MAX_WALL_CANDIDATES: u32 = 16u;
@@ -326,8 +326,8 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         }
     }
 
-    // Wall contacts: triangles binned to this cell, then planes and cylinders, within the sphere or
-    // a bridge's reach of it; keep the nearest.
+    // Wall contacts: the primitives binned to this cell, within the sphere or a bridge's reach of
+    // it; keep the nearest.
     let wall_tables = params.num_materials * params.num_materials + mat * params.num_wall_materials;
     var bridge_reach = 0.0;
     for (var n = 0u; n < old_wall_count; n += 1u) {
@@ -340,17 +340,11 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
     var candidates: array<WallCandidate, 16>;
     var found = 0u;
     let home_cell = linear_index(home);
-    let n_analytic = wall_cells[0];
-    let offsets_base = 1u + n_analytic;
-    let items_base = offsets_base + params.grid_dims.x * params.grid_dims.y * params.grid_dims.z + 1u;
-    let n_triangles_here = wall_cells[offsets_base + home_cell + 1u] - wall_cells[offsets_base + home_cell];
-    for (var q = 0u; q < n_triangles_here + n_analytic; q += 1u) {
-        var p: u32;
-        if q < n_triangles_here {
-            p = wall_cells[items_base + wall_cells[offsets_base + home_cell] + q];
-        } else {
-            p = wall_cells[1u + q - n_triangles_here];
-        }
+    let items_base = params.grid_dims.x * params.grid_dims.y * params.grid_dims.z + 1u;
+    let first_here = items_base + wall_cells[home_cell];
+    let n_here = wall_cells[home_cell + 1u] - wall_cells[home_cell];
+    for (var q = 0u; q < n_here; q += 1u) {
+        let p = wall_cells[first_here + q];
         let touch = touching_point(primitives[p], x, radius + bridge_reach);
         if !touch.found {
             continue;

@@ -83,10 +83,10 @@ fn check(case: &PathBuf) -> Result<()> {
         world.grid_bytes() as f64 / 1048576.0
     );
     println!(
-        "wall primitives  {} ({} planes or cylinders), {} triangle-cell entries",
+        "wall primitives  {} ({} planes or cylinders), {} wall-cell entries",
         world.walls.primitives.len(),
-        world.walls.analytic.len(),
-        world.walls.triangle_cells.items.len()
+        world.walls.primitives.iter().filter(|p| p.kind != granflow::layout::PRIMITIVE_TRIANGLE).count(),
+        world.walls.wall_cells.items.len()
     );
     println!("particles        {} at t = 0, up to about {} (estimate)", world.initial.len(), world.particle_estimate);
     println!("contact slots    {} per particle, {} wall slots", world.contact_slots(), world.wall_slots());

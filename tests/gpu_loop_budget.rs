@@ -331,7 +331,7 @@ fn modelled_passes(world: &World, p: &Particles, cells: &CellLists, lanes: std::
         .iter()
         .map(|&i| {
             let home = g.cell_index(p.position[i].truncate());
-            walls.triangle_cells.cell(home).iter().chain(&walls.analytic).copied().collect()
+            walls.wall_cells.cell(home).to_vec()
         })
         .collect();
     let q_max = lists.iter().map(|l| l.len()).max().unwrap_or(0);

@@ -42,8 +42,7 @@ pub struct ContactInputs<'a> {
     pub particle_table: &'a [ContactParams],
     pub wall_table: &'a [ContactParams],
     pub primitives: &'a [WallPrimitive],
-    pub triangle_cells: &'a CellLists,
-    pub analytic: &'a [u32],
+    pub wall_cells: &'a CellLists,
 }
 
 impl<'a> ContactInputs<'a> {
@@ -68,8 +67,7 @@ impl<'a> ContactInputs<'a> {
             particle_table: &world.contacts.particle,
             wall_table: &world.contacts.wall,
             primitives: &world.walls.primitives,
-            triangle_cells: &world.walls.triangle_cells,
-            analytic: &world.walls.analytic,
+            wall_cells: &world.walls.wall_cells,
         }
     }
 }
@@ -446,10 +444,10 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
         }
     }
 
-    // Wall contacts: triangles binned to this cell, then planes and cylinders, within the sphere
+    // Wall contacts: the primitives binned to this cell (`walls::bin_walls`), within the sphere
     // or a bridge's reach of it. The nearest MAX_WALL_CANDIDATES are kept, sorted nearest first,
-    // faces before edges before vertices, then by primitive: a fixed order makes the
-    // de-duplication deterministic.
+    // faces before edges before vertices, then by primitive: a total order, so neither the
+    // de-duplication nor the kept set depends on the order the cell lists them in.
     scratch.old_wall[..wall_held].copy_from_slice(&out.wall_contacts[..wall_held]);
     let old_wall = &scratch.old_wall[..wall_held];
     let wall_table =
@@ -462,8 +460,7 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
     let candidates = &mut scratch.wall_candidates;
     let mut found = 0usize;
     let home_cell = inp.grid.cell_index(x);
-    let nearby = inp.triangle_cells.cell(home_cell).iter().chain(inp.analytic.iter());
-    for &p in nearby {
+    for &p in inp.wall_cells.cell(home_cell) {
         if let Some((point, feature)) = touching_point(&inp.primitives[p as usize], x, radius + bridge_reach) {
             let cand = WallCandidate { distance2: point.distance_squared(x), feature, primitive: p, point };
             if found == MAX_WALL_CANDIDATES {

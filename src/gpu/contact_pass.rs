@@ -9,16 +9,13 @@ use crate::world::particles::Particles;
 use anyhow::Result;
 use glam::Vec4;
 
-/// Packs the wall lookup into one buffer: [n_analytic, analytic..., triangle cell offsets
-/// (num_cells + 1)..., triangle items...] (one binding instead of three: lavapipe's GL path has 16).
+/// Packs the wall lookup into one buffer: [cell offsets (num_cells + 1)..., primitives...] (one
+/// binding instead of two: lavapipe's GL path has 16).
 pub fn pack_wall_cells(world: &World) -> Vec<u32> {
-    let w = &world.walls;
-    let mut packed =
-        Vec::with_capacity(1 + w.analytic.len() + w.triangle_cells.offsets.len() + w.triangle_cells.items.len());
-    packed.push(w.analytic.len() as u32);
-    packed.extend_from_slice(&w.analytic);
-    packed.extend_from_slice(&w.triangle_cells.offsets);
-    packed.extend_from_slice(&w.triangle_cells.items);
+    let cells = &world.walls.wall_cells;
+    let mut packed = Vec::with_capacity(cells.offsets.len() + cells.items.len());
+    packed.extend_from_slice(&cells.offsets);
+    packed.extend_from_slice(&cells.items);
     packed
 }
 

@@ -128,11 +128,10 @@ pub fn max_per_row(world: &World) -> u64 {
     centres_in_box(3.0 * c, c, rho)
 }
 
-/// The most triangles binned to one cell plus the planes and cylinders every particle tests.
+/// The most wall primitives binned to one cell.
 pub fn max_wall_candidates(world: &World) -> u64 {
-    let cells = &world.walls.triangle_cells;
-    let most = cells.offsets.windows(2).map(|w| (w[1] - w[0]) as u64).max().unwrap_or(0);
-    most + world.walls.analytic.len() as u64
+    let cells = &world.walls.wall_cells;
+    cells.offsets.windows(2).map(|w| (w[1] - w[0]) as u64).max().unwrap_or(0)
 }
 
 /// Bound on the loop passes of one batch of `lanes` contact-pass invocations (contacts.wgsl), loop
@@ -144,9 +143,6 @@ pub fn contact_pass_bound(world: &World, lanes: u64) -> LoopBound {
     let row = max_per_row(world);
     // Liquid bridges hold partners beyond contact, up to `bridge_reach`.
     let wet = world.bridge_reach > 0.0;
-    // Bridges form at touching contacts, so those still pending (formed last step) are at most
-    // the touching ones.
-    let forming = max_touching(world.max_radius as f64, world.min_radius as f64);
     let touching = max_interacting(world.max_radius as f64, world.min_radius as f64, world.bridge_reach as f64);
     // A history row holds the last step's contacts: at most `slots`, at most `touching`.
     let history = slots.min(touching);
@@ -169,26 +165,24 @@ pub fn contact_pass_bound(world: &World, lanes: u64) -> LoopBound {
             ),
             passes: (lanes * touching).min(candidates) * history,
         },
+        // A particle reads a partner's share only for bridges its own history row holds.
         LoopTerm {
             what: if wet {
                 format!(
-                    "partner's share of bridges formed last step: entered once per candidate, up to {} in the batch x {} slots",
-                    (lanes * forming).min(candidates),
+                    "partner's share of each held bridge: entered once per candidate, up to {} in the batch x {} slots",
+                    (lanes * history).min(candidates),
                     history
                 )
             } else {
-                "partner's share of bridges formed last step (dry: entered once per candidate)".into()
+                "partner's share of each held bridge (dry: entered once per candidate)".into()
             },
-            passes: candidates + if wet { (lanes * forming).min(candidates) * (history + 1) } else { 0 },
+            passes: candidates + if wet { (lanes * history).min(candidates) * (history + 1) } else { 0 },
         },
         LoopTerm {
             what: "liquid bookkeeping: bridge reach, shares of new bridges, liquid of ruptured ones".into(),
             passes: (wall_slots + 1) + (history + 1) + (history + 1) + (wall_slots + 1),
         },
-        LoopTerm {
-            what: format!("wall candidates (up to {walls} triangles of one cell, planes and cylinders)"),
-            passes: walls + 1,
-        },
+        LoopTerm { what: format!("wall candidates (up to {walls} primitives binned to one cell)"), passes: walls + 1 },
         LoopTerm { what: format!("sorting wall candidates ({w} kept)"), passes: walls * (w + 1) },
         LoopTerm { what: "wall de-duplication".into(), passes: (w + 1) + w * (wall_slots + 1) },
         LoopTerm {

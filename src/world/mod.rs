@@ -112,7 +112,7 @@ impl World {
     }
 
     pub fn grid_bytes(&self) -> usize {
-        (self.grid.num_cells() + 1) * 4 * 2 + self.walls.triangle_cells.items.len() * 4
+        (self.grid.num_cells() + 1) * 4 * 2 + self.walls.wall_cells.items.len() * 4
     }
 }
 
@@ -240,7 +240,7 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
         wall_material_index: &wall_index,
     };
     let mut wall_set = walls::build(&case.walls, &ctx, &mut warnings)?;
-    wall_set.triangle_cells = walls::bin_triangles(&wall_set.primitives, &grid, (max_radius + bridge_reach) as f32);
+    wall_set.wall_cells = walls::bin_walls(&wall_set.primitives, &grid, (max_radius + bridge_reach) as f32);
 
     let mut inflows = Vec::new();
     for (i, inflow) in case.inflows.iter().enumerate() {

@@ -18,10 +18,9 @@ pub struct WallMesh {
 #[derive(Clone, Debug, Default)]
 pub struct WallSet {
     pub primitives: Vec<WallPrimitive>,
-    /// Triangles per grid cell, each triangle listed in every cell whose particles it can touch.
-    pub triangle_cells: CellLists,
-    /// Planes and cylinders: few, tested by every particle.
-    pub analytic: Vec<u32>,
+    /// Primitives per grid cell, each listed in every cell whose particles it can touch: a
+    /// particle tests only its home cell's list.
+    pub wall_cells: CellLists,
     pub meshes: Vec<WallMesh>,
 }
 
@@ -263,7 +262,6 @@ pub fn build(walls: &[Wall], ctx: &WallContext, warnings: &mut Vec<String>) -> R
                         }
                     }
                     None => {
-                        set.analytic.push(set.primitives.len() as u32);
                         set.primitives.push(WallPrimitive {
                             a: p.into(),
                             kind: PRIMITIVE_PLANE,
@@ -286,7 +284,6 @@ pub fn build(walls: &[Wall], ctx: &WallContext, warnings: &mut Vec<String>) -> R
                     (None, Some(speed)) => speed / radius,
                     (None, None) => 0.0,
                 };
-                set.analytic.push(set.primitives.len() as u32);
                 set.primitives.push(WallPrimitive {
                     a: a.as_vec3().into(),
                     kind: PRIMITIVE_CYLINDER,
@@ -305,24 +302,31 @@ pub fn build(walls: &[Wall], ctx: &WallContext, warnings: &mut Vec<String>) -> R
     Ok(set)
 }
 
-/// Lists each triangle in every cell whose particles (radius up to `max_radius`) it can touch:
-/// those whose centre lies within half a cell diagonal plus `max_radius` of the triangle.
-pub fn bin_triangles(primitives: &[WallPrimitive], grid: &GridSpec, max_radius: f32) -> CellLists {
-    let reach = grid.cell_size * 0.5 * 3f32.sqrt() + max_radius;
+/// Lists each primitive in every cell whose particles (radius up to `max_radius`) it can touch:
+/// those whose centre lies within half a cell diagonal plus `max_radius` of its surface. A point's
+/// distance to a surface changes no faster than the point moves (triangle inequality), so no
+/// particle of the cell is missed; the small relative margin covers f32 rounding.
+pub fn bin_walls(primitives: &[WallPrimitive], grid: &GridSpec, max_radius: f32) -> CellLists {
+    let reach = (grid.cell_size * 0.5 * 3f32.sqrt() + max_radius) * (1.0 + 1e-4);
     let mut pairs = Vec::new();
     for (index, prim) in primitives.iter().enumerate() {
-        if prim.kind != PRIMITIVE_TRIANGLE {
-            continue;
-        }
-        let (a, b, c) = (Vec3::from(prim.a), Vec3::from(prim.b), Vec3::from(prim.c));
-        let lo = grid.cell_coords(a.min(b).min(c) - Vec3::splat(reach));
-        let hi = grid.cell_coords(a.max(b).max(c) + Vec3::splat(reach));
+        let (a, b) = (Vec3::from(prim.a), Vec3::from(prim.b));
+        // The cells worth testing: around the primitive's bounding box; all for a plane.
+        let (lo, hi) = match prim.kind {
+            PRIMITIVE_TRIANGLE => {
+                let c = Vec3::from(prim.c);
+                (a.min(b).min(c), a.max(b).max(c))
+            }
+            PRIMITIVE_PLANE => (grid.origin, grid.origin + grid.cell_size * Vec3::from(grid.dims.map(|d| d as f32))),
+            _ => (a.min(b) - Vec3::splat(prim.c[0]), a.max(b) + Vec3::splat(prim.c[0])),
+        };
+        let lo = grid.cell_coords(lo - Vec3::splat(reach));
+        let hi = grid.cell_coords(hi + Vec3::splat(reach));
         for z in lo[2]..=hi[2] {
             for y in lo[1]..=hi[1] {
                 for x in lo[0]..=hi[0] {
                     let cell = grid.linear_index([x, y, z]);
-                    let center = grid.cell_center(cell);
-                    if closest_point_on_triangle(center, a, b, c).point.distance(center) <= reach {
+                    if surface_distance(prim, grid.cell_center(cell)) <= reach {
                         pairs.push((cell, index as u32));
                     }
                 }
@@ -330,4 +334,22 @@ pub fn bin_triangles(primitives: &[WallPrimitive], grid: &GridSpec, max_radius: 
         }
     }
     bin_pairs(&pairs, grid.num_cells())
+}
+
+/// Distance from a point to a primitive's surface: the triangle; the whole plane, both sides; the
+/// cylinder's lateral surface between its end circles, inside and out.
+fn surface_distance(prim: &WallPrimitive, p: Vec3) -> f32 {
+    let (a, b) = (Vec3::from(prim.a), Vec3::from(prim.b));
+    match prim.kind {
+        PRIMITIVE_TRIANGLE => closest_point_on_triangle(p, a, b, Vec3::from(prim.c)).point.distance(p),
+        PRIMITIVE_PLANE => (p - a).dot(b).abs(),
+        _ => {
+            let axis = b - a;
+            let length = axis.length();
+            let along = (p - a).dot(axis) / length;
+            let radial = (p - a - axis * (along / length)).length();
+            let beyond_ends = along - along.clamp(0.0, length);
+            (radial - prim.c[0]).hypot(beyond_ends)
+        }
+    }
 }
