@@ -353,3 +353,65 @@ fn surface_distance(prim: &WallPrimitive, p: Vec3) -> f32 {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::sizes::Rng;
+
+    /// Distance from p to a primitive's surface, in f64 and independently of `surface_distance`
+    /// for planes and finite cylinders (triangles use the closest point that `walls.rs` and the
+    /// contact tests verify).
+    fn reference_distance(prim: &WallPrimitive, p: DVec3) -> f64 {
+        let (a, b) = (Vec3::from(prim.a).as_dvec3(), Vec3::from(prim.b).as_dvec3());
+        match prim.kind {
+            PRIMITIVE_TRIANGLE => {
+                let q = closest_point_on_triangle(p.as_vec3(), a.as_vec3(), b.as_vec3(), Vec3::from(prim.c));
+                q.point.as_dvec3().distance(p)
+            }
+            PRIMITIVE_PLANE => (p - a).dot(b.normalize()).abs(),
+            _ => {
+                let axis = b - a;
+                let t = ((p - a).dot(axis) / axis.length_squared()).clamp(0.0, 1.0);
+                let foot = a + axis * t;
+                let radial = p - a - axis * ((p - a).dot(axis) / axis.length_squared());
+                let rim = foot + radial.normalize_or_zero() * prim.c[0] as f64;
+                // Within the ends the nearest point is radial; beyond them, on the end circle.
+                rim.distance(p)
+            }
+        }
+    }
+
+    /// Every primitive within reach of a point is listed in the point's cell: random points, a
+    /// tilted plane, an inside and an outside cylinder and a triangle, reach 1.5 mm in 4 mm cells.
+    #[test]
+    fn every_primitive_within_reach_is_listed_in_the_cell() {
+        let grid = GridSpec::covering(Vec3::ZERO, Vec3::splat(0.2), 0.004);
+        let prim = |kind, a: [f32; 3], b: [f32; 3], c: [f32; 3]| WallPrimitive { kind, a, b, c, ..Default::default() };
+        let tilt = Vec3::new(0.3, -0.2, 1.0).normalize();
+        let primitives = [
+            prim(PRIMITIVE_PLANE, [0.1, 0.1, 0.05], tilt.into(), [0.0; 3]),
+            prim(PRIMITIVE_CYLINDER, [0.02, 0.1, 0.1], [0.18, 0.1, 0.1], [0.07, 1.0, 0.0]),
+            prim(PRIMITIVE_CYLINDER, [0.1, 0.03, 0.05], [0.1, 0.15, 0.12], [0.02, 0.0, 0.0]),
+            prim(PRIMITIVE_TRIANGLE, [0.01, 0.02, 0.15], [0.19, 0.05, 0.17], [0.07, 0.18, 0.12]),
+        ];
+        let reach = 0.0015f32;
+        let cells = bin_walls(&primitives, &grid, reach);
+        let mut rng = Rng::new(7);
+        let mut near = [0usize; 4];
+        for _ in 0..200_000 {
+            let p = DVec3::new(rng.range(0.0, 0.2), rng.range(0.0, 0.2), rng.range(0.0, 0.2));
+            let listed = cells.cell(grid.cell_index(p.as_vec3()));
+            for (k, prim) in primitives.iter().enumerate() {
+                if reference_distance(prim, p) < reach as f64 {
+                    near[k] += 1;
+                    assert!(listed.contains(&(k as u32)), "primitive {k} within reach of {p} is not in its cell");
+                }
+            }
+        }
+        assert!(near.iter().all(|&n| n > 100), "too few points near the walls to mean anything: {near:?}");
+        // Binning keeps only cells near the surfaces: a plane lists a slab, not the whole grid.
+        let plane_cells = cells.items.iter().filter(|&&k| k == 0).count();
+        assert!(plane_cells < grid.num_cells() / 10, "{plane_cells} of {} cells list the plane", grid.num_cells());
+    }
+}
