@@ -33,6 +33,13 @@ pub struct Overflow {
     pub wall: u64,
 }
 
+impl std::ops::AddAssign for Overflow {
+    fn add_assign(&mut self, other: Overflow) {
+        self.contact += other.contact;
+        self.wall += other.wall;
+    }
+}
+
 /// Everything that changes during a run; a checkpoint stores exactly this.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SimState {
@@ -161,21 +168,13 @@ impl PassTotals {
             .par_chunks(TOTALS_CHUNK)
             .enumerate()
             .map(|(c, chunk)| {
-                let first = c * TOTALS_CHUNK;
                 let mut t = PassTotals::default();
                 for (k, s) in chunk.iter().enumerate() {
-                    let i = first + k;
-                    t.work.particle_damping += s.particle_damping as f64;
-                    t.work.particle_sliding += s.particle_sliding as f64;
-                    t.work.wall_damping += s.wall_damping as f64;
-                    t.work.wall_sliding += s.wall_sliding as f64;
-                    t.overflow.contact += s.contact_overflow as u64;
-                    t.overflow.wall += s.wall_overflow as u64;
+                    let i = c * TOTALS_CHUNK + k;
+                    t.work += StepWork::of(s);
+                    t.overflow += Overflow { contact: s.contact_overflow as u64, wall: s.wall_overflow as u64 };
                     t.elastic_energy += s.elastic_energy as f64;
-                    if s.max_overlap_ratio > t.max_overlap_ratio {
-                        t.max_overlap_ratio = s.max_overlap_ratio;
-                        t.deepest = i;
-                    }
+                    t.deepen(s.max_overlap_ratio, i);
                     if t.non_finite.is_none()
                         && !(particles.position[i].is_finite() && particles.velocity[i].is_finite())
                     {
@@ -189,29 +188,34 @@ impl PassTotals {
             })
             .collect();
         chunks.into_iter().fold(PassTotals::default(), |mut total, t| {
-            total.work.particle_damping += t.work.particle_damping;
-            total.work.particle_sliding += t.work.particle_sliding;
-            total.work.wall_damping += t.work.wall_damping;
-            total.work.wall_sliding += t.work.wall_sliding;
-            total.overflow.contact += t.overflow.contact;
-            total.overflow.wall += t.overflow.wall;
-            total.elastic_energy += t.elastic_energy;
-            if t.max_overlap_ratio > total.max_overlap_ratio {
-                total.max_overlap_ratio = t.max_overlap_ratio;
-                total.deepest = t.deepest;
-            }
-            total.non_finite = total.non_finite.or(t.non_finite);
-            total.impact_rows.extend(t.impact_rows);
+            total.merge(t);
             total
         })
+    }
+
+    /// Adds the totals of the particles that follow these.
+    fn merge(&mut self, later: PassTotals) {
+        self.work += later.work;
+        self.overflow += later.overflow;
+        self.elastic_energy += later.elastic_energy;
+        self.deepen(later.max_overlap_ratio, later.deepest);
+        self.non_finite = self.non_finite.or(later.non_finite);
+        self.impact_rows.extend(later.impact_rows);
+    }
+
+    /// Takes a deeper overlap; of equal ones the first stays.
+    fn deepen(&mut self, ratio: f32, particle: usize) {
+        if ratio > self.max_overlap_ratio {
+            self.max_overlap_ratio = ratio;
+            self.deepest = particle;
+        }
     }
 }
 
 impl SimState {
     /// Takes in a pass's totals: overflows, deepest overlap, elastic energy.
     pub fn absorb(&mut self, totals: &PassTotals) {
-        self.overflow.contact += totals.overflow.contact;
-        self.overflow.wall += totals.overflow.wall;
+        self.overflow += totals.overflow;
         self.max_overlap_ratio = totals.max_overlap_ratio;
         self.elastic_energy = totals.elastic_energy;
     }

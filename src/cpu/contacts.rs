@@ -250,7 +250,7 @@ const PREFETCH_AHEAD: usize = 4;
 const PREFETCH_UNKNOWN_SLOTS: usize = 8;
 
 /// Asks the cache for the `count` elements from `first`, rows of a history array that will be
-/// read or written soon. History rows are `contact_slots` × 48 B apart and only their front is
+/// read or written soon. History rows are `contact_slots` slots apart and only their front is
 /// used, a pattern the hardware prefetcher misses: profiles put a quarter of the step on the
 /// first load of a row, and as much again on stores waiting for the lines of the new row. Every
 /// line asked for holds a line-fill buffer until it arrives, so asking for more than is used

@@ -2,7 +2,7 @@
 //! new particle-wall contact (an impact) and the work done in contacts each step. Energy maps,
 //! microphones and sensors build on this seam.
 
-use crate::layout::ImpactEvent;
+use crate::layout::{ContactSummary, ImpactEvent};
 use glam::Vec3;
 
 /// A particle's first touch of a wall primitive.
@@ -55,8 +55,27 @@ pub struct StepWork {
 }
 
 impl StepWork {
+    /// One particle's share of the work, from its contact summary.
+    pub fn of(s: &ContactSummary) -> StepWork {
+        StepWork {
+            particle_damping: s.particle_damping as f64,
+            particle_sliding: s.particle_sliding as f64,
+            wall_damping: s.wall_damping as f64,
+            wall_sliding: s.wall_sliding as f64,
+        }
+    }
+
     pub fn total(&self) -> f64 {
         self.particle_damping + self.particle_sliding + self.wall_damping + self.wall_sliding
+    }
+}
+
+impl std::ops::AddAssign for StepWork {
+    fn add_assign(&mut self, other: StepWork) {
+        self.particle_damping += other.particle_damping;
+        self.particle_sliding += other.particle_sliding;
+        self.wall_damping += other.wall_damping;
+        self.wall_sliding += other.wall_sliding;
     }
 }
 
