@@ -134,7 +134,7 @@ fn compare_one_pass(ctx: &GpuContext, moisture: Option<serde_json::Value>) -> He
 
     // CPU reference of the same pass.
     let neighbours = NeighbourList::build(&world.grid, &cells, &p.position, world.bridge_reach);
-    let inputs = ContactInputs::new(&world, &params, p, &neighbours);
+    let inputs = ContactInputs::new(&world, &params, p, &neighbours, &cells_of);
     let mut force = vec![Vec4::ZERO; n];
     let mut torque = vec![Vec4::ZERO; n];
     let mut contacts = vec![ContactSlot::default(); n * slots];

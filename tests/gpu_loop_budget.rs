@@ -129,10 +129,13 @@ struct Outputs {
     summaries: Vec<ContactSummary>,
 }
 
+fn home_cells(world: &World, p: &Particles) -> Vec<u32> {
+    p.position.iter().map(|x| world.grid.cell_index(x.truncate())).collect()
+}
+
 fn bin(world: &World, p: &Particles) -> CellLists {
-    let cells: Vec<u32> = p.position.iter().map(|x| world.grid.cell_index(x.truncate())).collect();
     let mut lists = CellLists::default();
-    grid::counting_sort(&cells, world.grid.num_cells(), &mut lists);
+    grid::counting_sort(&home_cells(world, p), world.grid.num_cells(), &mut lists);
     lists
 }
 
@@ -148,7 +151,8 @@ fn cpu_pass(world: &World, p: &Particles, cells: &CellLists) -> Outputs {
     let params = params_for(world, p);
     let (s, w) = (world.contact_slots(), world.wall_slots());
     let neighbours = NeighbourList::build(&world.grid, cells, &p.position, world.bridge_reach);
-    let inp = ContactInputs::new(world, &params, p, &neighbours);
+    let home_cells = home_cells(world, p);
+    let inp = ContactInputs::new(world, &params, p, &neighbours, &home_cells);
     let mut out = Outputs {
         force: vec![Vec4::ZERO; n],
         torque: vec![Vec4::ZERO; n],

@@ -8,12 +8,15 @@
 //! The pass is bound by memory traffic, not arithmetic: a particle's own history rows are the only
 //! data it reads that the hardware prefetcher cannot foresee. So the rows' lengths come from the
 //! summaries of the pass that wrote them (no scan for the terminator), only their occupied front
-//! is prefetched, and the wall row, which only this particle reads, is updated in place (a
-//! particle away from the walls touches no wall row at all). The GPU ping-pongs both kinds of rows
-//! and writes the same lengths into its summaries.
+//! is prefetched, and a row that no other particle reads is updated in place: the wall row always
+//! (a particle away from the walls touches no wall row at all), the particle-contact row when no
+//! pair can hold a liquid bridge (only a bridge makes a particle read its partner's row). A new
+//! row elsewhere costs a second cache miss per particle, the store's, which stalled the pass on
+//! its store buffer. The GPU ping-pongs both kinds of rows and writes the same lengths into its
+//! summaries.
 
+use crate::grid::CellLists;
 use crate::grid::neighbours::NeighbourList;
-use crate::grid::{CellLists, GridSpec};
 use crate::layout::*;
 use crate::physics::capillary::{bridge_share, capillary_force, rupture_distance, viscous_bridge_force};
 use crate::physics::wall_geometry::{
@@ -27,14 +30,18 @@ use glam::{Vec3, Vec4};
 /// Read-only inputs of the contact pass.
 pub struct ContactInputs<'a> {
     pub params: &'a SimParams,
-    pub grid: &'a GridSpec,
     pub neighbours: &'a NeighbourList,
+    /// Each particle's cell in the binning grid (the neighbour list computes them every step).
+    pub home_cells: &'a [u32],
     pub position: &'a [Vec4],
     pub velocity: &'a [Vec4],
     pub angular_velocity: &'a [Vec4],
     pub material: &'a [u32],
     pub id: &'a [u32],
-    pub contacts: &'a [ContactSlot],
+    /// The particle-contact rows the last pass wrote, which the partners of liquid bridges read
+    /// each other's shares from; `None`: the pass updates its rows (`ContactOutputs::contacts`)
+    /// in place, allowed only when no pair of materials has a bridge law.
+    pub contacts: Option<&'a [ContactSlot]>,
     /// The summaries of the pass that wrote the history rows, whose `contacts_held` and
     /// `wall_contacts_held` are the rows' lengths; `None` (the particles changed since): the
     /// rows are scanned for their terminators.
@@ -46,23 +53,25 @@ pub struct ContactInputs<'a> {
 }
 
 impl<'a> ContactInputs<'a> {
-    /// The inputs of one contact pass over `particles`, with their `neighbours`, in `world`.
+    /// The inputs of one contact pass over `particles`, with their `neighbours` and `home_cells`
+    /// (cells in `world.grid`), in `world`.
     pub fn new(
         world: &'a World,
         params: &'a SimParams,
         particles: &'a Particles,
         neighbours: &'a NeighbourList,
+        home_cells: &'a [u32],
     ) -> Self {
         ContactInputs {
             params,
-            grid: &world.grid,
             neighbours,
+            home_cells,
             position: &particles.position,
             velocity: &particles.velocity,
             angular_velocity: &particles.angular_velocity,
             material: &particles.material,
             id: &particles.id,
-            contacts: &particles.contacts,
+            contacts: Some(&particles.contacts),
             row_lengths: None,
             particle_table: &world.contacts.particle,
             wall_table: &world.contacts.wall,
@@ -76,7 +85,8 @@ impl<'a> ContactInputs<'a> {
 pub struct ContactOutputs<'a> {
     pub force: &'a mut Vec4,
     pub torque: &'a mut Vec4,
-    /// The new particle-contact history row.
+    /// The new particle-contact history row; the old one too when it is updated in place
+    /// (`ContactInputs::contacts` is `None`).
     pub contacts: &'a mut [ContactSlot],
     /// The wall-contact history row, read and updated in place.
     pub wall_contacts: &'a mut [WallContactSlot],
@@ -273,13 +283,27 @@ fn prefetch<T>(first: *const T, count: usize) {
     let _ = (first, count);
 }
 
-/// Working memory of the contact pass, reused from particle to particle (only the front it
-/// fills is read): a fresh candidate array per particle cost a 384-byte memset each, a third
-/// of a free-fall step.
+/// Working memory of the contact pass, reused from particle to particle: each particle clears
+/// only the front it uses (fresh arrays per particle cost their memsets every time, a third of a
+/// free-fall step for the candidates alone).
 pub struct ContactScratch {
     wall_candidates: [WallCandidate; MAX_WALL_CANDIDATES],
     /// The wall row as it was, before the pass overwrites it in place.
     old_wall: [WallContactSlot; MAX_WALL_CANDIDATES],
+    /// The particle-contact row as it was, when it is updated in place.
+    old_contacts: Vec<ContactSlot>,
+    /// The wall candidates accepted after de-duplication, by index into `wall_candidates`.
+    accepted: [usize; MAX_WALL_CANDIDATES],
+    /// Per accepted candidate: the old wall slot whose history it continues (`usize::MAX`: none),
+    /// whether it stays in the row, and whether it forms a bridge.
+    history_of: [usize; MAX_WALL_CANDIDATES],
+    keep: [bool; MAX_WALL_CANDIDATES],
+    forms: [bool; MAX_WALL_CANDIDATES],
+    /// Per old wall slot: continued by some accepted candidate.
+    taken: [bool; MAX_WALL_CANDIDATES],
+    /// Old particle-contact slots carried into the new row, one bit each (slots ≤ 1024,
+    /// `case::validate`).
+    carried: [u32; 32],
 }
 
 impl Default for ContactScratch {
@@ -288,18 +312,25 @@ impl Default for ContactScratch {
         ContactScratch {
             wall_candidates: [none; MAX_WALL_CANDIDATES],
             old_wall: [WallContactSlot::default(); MAX_WALL_CANDIDATES],
+            old_contacts: Vec::new(),
+            accepted: [0; MAX_WALL_CANDIDATES],
+            history_of: [usize::MAX; MAX_WALL_CANDIDATES],
+            keep: [false; MAX_WALL_CANDIDATES],
+            forms: [false; MAX_WALL_CANDIDATES],
+            taken: [false; MAX_WALL_CANDIDATES],
+            carried: [0; 32],
         }
     }
 }
 
 /// The lengths of particle `i`'s history rows (particle contacts, wall contacts).
-fn row_lengths(inp: &ContactInputs, i: usize, wall_row: &[WallContactSlot]) -> (usize, usize) {
+fn row_lengths(inp: &ContactInputs, i: usize, out: &ContactOutputs) -> (usize, usize) {
     match inp.row_lengths {
         Some(summaries) => (summaries[i].contacts_held as usize, summaries[i].wall_contacts_held as usize),
         None => {
             let slots = inp.params.contact_slots as usize;
-            let row = &inp.contacts[i * slots..(i + 1) * slots];
-            (occupied(row, |s| s.partner).len(), occupied(wall_row, |s| s.primitive).len())
+            let row = inp.contacts.map_or(&*out.contacts, |rows| &rows[i * slots..(i + 1) * slots]);
+            (occupied(row, |s| s.partner).len(), occupied(out.wall_contacts, |s| s.primitive).len())
         }
     }
 }
@@ -323,12 +354,32 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
         Some(summaries) => summaries.get(i + PREFETCH_AHEAD).map_or(0, |s| s.contacts_held as usize),
         None => PREFETCH_UNKNOWN_SLOTS,
     };
-    prefetch(inp.contacts.as_ptr().wrapping_add((i + PREFETCH_AHEAD) * slots), ahead_held);
+    if let Some(rows) = inp.contacts {
+        prefetch(rows.as_ptr().wrapping_add((i + PREFETCH_AHEAD) * slots), ahead_held);
+    }
     prefetch(out.contacts.as_ptr().wrapping_add(PREFETCH_AHEAD * slots), ahead_held + 1);
-    let (held, wall_held) = row_lengths(inp, i, out.wall_contacts);
+    let (held, wall_held) = row_lengths(inp, i, &out);
     prefetch(out.wall_contacts.as_ptr(), wall_held);
+    let ContactScratch {
+        wall_candidates: candidates,
+        old_wall,
+        old_contacts,
+        accepted,
+        history_of,
+        keep,
+        forms,
+        taken,
+        carried,
+    } = scratch;
     // Rows are packed from the front.
-    let old = &inp.contacts[i * slots..i * slots + held];
+    let old = match inp.contacts {
+        Some(rows) => &rows[i * slots..i * slots + held],
+        None => {
+            old_contacts.clear();
+            old_contacts.extend_from_slice(&out.contacts[..held]);
+            &old_contacts[..]
+        }
+    };
     let mut summary = ContactSummary::default();
     let mut force = Vec3::ZERO;
     let mut torque = Vec3::ZERO;
@@ -338,8 +389,8 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
     let mut used = 0usize;
     // Sum of the liquid shares of the bridges formed this step.
     let mut new_bridge_shares = 0.0f32;
-    // Old history slots carried into the new row, one bit each (slots ≤ 1024, `case::validate`).
-    let mut carried = [0u32; 32];
+    let carried = &mut carried[..slots.div_ceil(32)];
+    carried.fill(0);
     for &j in inp.neighbours.of(i) {
         let j = j as usize;
         let pj = inp.position[j];
@@ -365,7 +416,8 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
         // partner's row (both sides add the same two numbers, so they agree exactly). It has
         // no volume in the step it forms, while the shares are fixed.
         let bridge_volume = if found.is_some() && table.bridge_law != BRIDGE_NONE {
-            history.liquid_given + liquid_given_to(&inp.contacts[j * slots..(j + 1) * slots], inp.id[i])
+            let rows = inp.contacts.expect("rows are updated in place only where no pair has a bridge law");
+            history.liquid_given + liquid_given_to(&rows[j * slots..(j + 1) * slots], inp.id[i])
         } else {
             0.0
         };
@@ -448,8 +500,8 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
     // or a bridge's reach of it. The nearest MAX_WALL_CANDIDATES are kept, sorted nearest first,
     // faces before edges before vertices, then by primitive: a total order, so neither the
     // de-duplication nor the kept set depends on the order the cell lists them in.
-    scratch.old_wall[..wall_held].copy_from_slice(&out.wall_contacts[..wall_held]);
-    let old_wall = &scratch.old_wall[..wall_held];
+    old_wall[..wall_held].copy_from_slice(&out.wall_contacts[..wall_held]);
+    let old_wall = &old_wall[..wall_held];
     let wall_table =
         |prim: &WallPrimitive| &inp.wall_table[material * params.num_wall_materials as usize + prim.material as usize];
     let bridge_reach = old_wall
@@ -457,10 +509,8 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
         .filter(|s| s.bridge_volume > 0.0)
         .map(|s| rupture_distance(s.bridge_volume, wall_table(&inp.primitives[s.primitive as usize]).contact_angle))
         .fold(0.0f32, f32::max);
-    let candidates = &mut scratch.wall_candidates;
     let mut found = 0usize;
-    let home_cell = inp.grid.cell_index(x);
-    for &p in inp.wall_cells.cell(home_cell) {
+    for &p in inp.wall_cells.cell(inp.home_cells[i]) {
         if let Some((point, feature)) = touching_point(&inp.primitives[p as usize], x, radius + bridge_reach) {
             let cand = WallCandidate { distance2: point.distance_squared(x), feature, primitive: p, point };
             if found == MAX_WALL_CANDIDATES {
@@ -481,7 +531,6 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
         }
     }
     // De-duplicate: a triangle contact whose point lies on an accepted triangle is the same contact.
-    let mut accepted = [0usize; MAX_WALL_CANDIDATES];
     let mut n_accepted = 0usize;
     for k in 0..found {
         let cand = &candidates[k];
@@ -510,8 +559,8 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
     // History: the same primitive, else a contact of the same wall that has just ended (a particle
     // rolling from one triangle of a mesh to the next keeps its spring, its bridge and makes no new
     // impact).
-    let mut history_of = [usize::MAX; MAX_WALL_CANDIDATES];
-    let mut taken = [false; MAX_WALL_CANDIDATES];
+    history_of[..n_accepted].fill(usize::MAX);
+    taken[..wall_held].fill(false);
     for (a, &k) in accepted[..n_accepted].iter().enumerate() {
         if let Some(n) = old_wall.iter().position(|s| s.primitive == candidates[k].primitive) {
             history_of[a] = n;
@@ -538,8 +587,8 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
     }
     // A candidate beyond the sphere stays only while its bridge holds; a new touching contact of
     // a wet pair forms a bridge.
-    let mut keep = [false; MAX_WALL_CANDIDATES];
-    let mut forms = [false; MAX_WALL_CANDIDATES];
+    keep[..n_accepted].fill(false);
+    forms[..n_accepted].fill(false);
     for (a, &k) in accepted[..n_accepted].iter().enumerate() {
         let cand = &candidates[k];
         let table = wall_table(&inp.primitives[cand.primitive as usize]);

@@ -23,6 +23,10 @@ pub struct CpuStepper {
     state: SimState,
     pool: Arc<rayon::ThreadPool>,
     neighbours: VerletList,
+    /// Whether the contact pass updates the particle-contact rows in place: no pair of
+    /// materials has a bridge law, so no particle reads its partner's row (`contacts`).
+    rows_in_place: bool,
+    /// The rows the contact pass writes when it does not update them in place.
     next_contacts: Vec<ContactSlot>,
     summaries: Vec<ContactSummary>,
     /// The summaries of the pass before, which hold the lengths of the history rows it wrote.
@@ -73,11 +77,13 @@ impl CpuStepper {
             world.bridge_reach,
             world.neighbour_skin,
         );
+        let rows_in_place = !world.contacts.particles_can_bridge();
         CpuStepper {
             world,
             state,
             pool: Arc::new(pool),
             neighbours,
+            rows_in_place,
             next_contacts: Vec::new(),
             summaries: Vec::new(),
             previous_summaries: Vec::new(),
@@ -158,7 +164,6 @@ impl CpuStepper {
         let world = &*self.world;
         let n = self.state.particles.len();
         let (s, w) = (world.contact_slots(), world.wall_slots());
-        self.next_contacts.resize(n * s, ContactSlot::default());
         std::mem::swap(&mut self.summaries, &mut self.previous_summaries);
         self.summaries.resize(n, ContactSummary::default());
         let p = &mut self.state.particles;
@@ -167,16 +172,25 @@ impl CpuStepper {
         // The pass reads the particles and writes only their force and torque: hold those apart.
         let mut force = std::mem::take(&mut p.force);
         let mut torque = std::mem::take(&mut p.torque);
-        // The wall rows are updated in place: hold them apart too.
+        // The rows updated in place: hold them apart too.
         let mut wall_contacts = std::mem::take(&mut p.wall_contacts);
-        let mut inputs = ContactInputs::new(world, &params, p, self.neighbours.list());
+        let mut contacts = if self.rows_in_place {
+            std::mem::take(&mut p.contacts)
+        } else {
+            self.next_contacts.resize(n * s, ContactSlot::default());
+            std::mem::take(&mut self.next_contacts)
+        };
+        let mut inputs = ContactInputs::new(world, &params, p, self.neighbours.list(), self.neighbours.cells());
+        if self.rows_in_place {
+            inputs.contacts = None;
+        }
         if self.row_lengths_known {
             inputs.row_lengths = Some(&self.previous_summaries);
         }
         force
             .par_iter_mut()
             .zip(torque.par_iter_mut())
-            .zip(self.next_contacts.par_chunks_mut(s).zip(wall_contacts.par_chunks_mut(w)))
+            .zip(contacts.par_chunks_mut(s).zip(wall_contacts.par_chunks_mut(w)))
             .zip(self.summaries.par_iter_mut())
             .enumerate()
             .with_min_len(128)
@@ -190,7 +204,11 @@ impl CpuStepper {
         p.force = force;
         p.torque = torque;
         p.wall_contacts = wall_contacts;
-        std::mem::swap(&mut p.contacts, &mut self.next_contacts);
+        if self.rows_in_place {
+            p.contacts = contacts;
+        } else {
+            self.next_contacts = std::mem::replace(&mut p.contacts, contacts);
+        }
         self.row_lengths_known = true;
     }
 

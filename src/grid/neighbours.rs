@@ -136,6 +136,11 @@ impl VerletList {
         &self.list
     }
 
+    /// Each particle's cell in the binning grid at the positions of the last update.
+    pub fn cells(&self) -> &[u32] {
+        &self.ordered_cells
+    }
+
     /// Makes the list valid at `position`, rebuilding it when some particle has moved more than
     /// half the skin since the last build, and orders each particle's candidates as the 27-cell
     /// search of `order_grid` (the binning grid) at `position` would visit them.

@@ -142,6 +142,13 @@ pub struct ContactTables {
     pub wall: Vec<ContactParams>,
 }
 
+impl ContactTables {
+    /// Whether some pair of particle materials has a bridge law (a pair apart can interact).
+    pub fn particles_can_bridge(&self) -> bool {
+        self.particle.iter().any(|t| t.bridge_law != BRIDGE_NONE)
+    }
+}
+
 pub fn resolve(case: &Case, file: &str) -> Result<ContactTables, InputError> {
     let mut particle = Vec::new();
     for (na, a) in &case.materials {
