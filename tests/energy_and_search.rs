@@ -245,6 +245,24 @@ fn neighbour_list_finds_every_contact_between_rebuilds() {
 }
 
 #[test]
+fn a_reorder_that_moves_nothing_keeps_the_neighbour_list() {
+    // Spheres at rest and apart, without gravity: the reorder at step 0 sorts them by cell, and
+    // each later one (every 100 steps) finds them in that order and leaves the arrays, the list and
+    // the row lengths alone, so the list is built once, and the run equals one without reorders.
+    let mut case = gas_case(0.06, linear_material(2e4, 0.5, 0.3, 0.05));
+    let particles = gas(600, 0.06, 0.0, 21);
+    let mut runs = [100, 100_000].map(|interval| {
+        case["numerics"] = json!({ "reorder_interval": interval });
+        let mut s = stepper(&world(&case), &particles, 1);
+        step(&mut s, 500);
+        s
+    });
+    assert_eq!(runs[0].neighbour_builds(), 1, "a reorder that moves nothing rebuilt the list");
+    let [a, b] = &mut runs;
+    assert!(a.state() == b.state(), "the reorders changed the state");
+}
+
+#[test]
 fn results_do_not_depend_on_the_thread_count() {
     let case = gas_case(0.06, linear_material(2e4, 0.5, 0.3, 0.05));
     let world = world(&case);

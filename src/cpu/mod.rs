@@ -148,13 +148,17 @@ impl CpuStepper {
     }
 
     /// Physically reorders every particle array by the binning grid's cells (each cell in index
-    /// order, as the GPU stepper does), for memory locality.
+    /// order, as the GPU stepper does), for memory locality. An order that stands (no particle
+    /// changed cell out of order, as in a settled bed) keeps the neighbour list and row lengths.
     fn reorder(&mut self) {
         let grid = &self.world.grid;
         let p = &self.state.particles;
         let cell_of: Vec<u32> = p.position.iter().map(|x| grid.cell_index(x.truncate())).collect();
         let mut cells = CellLists::default();
         counting_sort(&cell_of, grid.num_cells(), &mut cells);
+        if cells.items.iter().enumerate().all(|(k, &i)| i as usize == k) {
+            return;
+        }
         let (s, w) = (self.world.contact_slots(), self.world.wall_slots());
         self.state.particles.permute(&cells.items, s, w);
         self.particles_changed();
