@@ -45,6 +45,33 @@ impl GridSpec {
         self.linear_index(self.cell_coords(p))
     }
 
+    /// The cell of `p` and the squared distance the point may move while `cell_index` certainly
+    /// gives that cell still: the distance to the nearest face between cells, less a margin for
+    /// the rounding of (p − origin) / cell_size (two f32 roundings, each within 2^-24 of the
+    /// value; the margin doubles their sum), and less 10^-5 of it for the rounding of a squared
+    /// displacement computed in f32. Zero for a point within the margin of a face.
+    pub fn clearance(&self, p: Vec3) -> (u32, f32) {
+        let c = self.cell_coords(p);
+        let h = self.cell_size as f64;
+        let mut reach = f64::INFINITY;
+        let mut extent = h;
+        for k in 0..3 {
+            let rel = p[k] as f64 - self.origin[k] as f64;
+            extent = extent.max(rel.abs() + h);
+            let lower_face = c[k] as f64 * h;
+            // The outermost cells extend to infinity (clamped).
+            if c[k] > 0 {
+                reach = reach.min(rel - lower_face);
+            }
+            if c[k] + 1 < self.dims[k] as i32 {
+                reach = reach.min(lower_face + h - rel);
+            }
+        }
+        let margin = 4.0 * f32::EPSILON as f64 * extent;
+        let reach = (reach - margin).max(0.0);
+        (self.linear_index(c), (reach * reach * (1.0 - 1e-5)) as f32)
+    }
+
     pub fn contains_coords(&self, c: [i32; 3]) -> bool {
         (0..3).all(|k| c[k] >= 0 && c[k] < self.dims[k] as i32)
     }
@@ -126,6 +153,56 @@ pub fn bin_pairs(pairs: &[(u32, u32)], num_cells: usize) -> CellLists {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_point_within_its_clearance_stays_in_its_cell() {
+        // Points anywhere in and around a grid, many of them a few ulps from a face, moved by
+        // up to 0.999999 of their clearance, mostly straight at the nearest face: `cell_index`
+        // gives the same cell every time. With the rounding margin left out this fails.
+        let grid = GridSpec { origin: Vec3::new(-0.37, 0.011, 2.5), cell_size: 0.0048, dims: [300, 7, 41] };
+        let mut rng = crate::world::sizes::Rng::new(17);
+        let mut moved_far = 0;
+        for n in 0..400_000 {
+            let mut p = grid.origin
+                + Vec3::new(rng.uniform() as f32, rng.uniform() as f32, rng.uniform() as f32)
+                    * Vec3::new(310.0, 9.0, 43.0)
+                    * grid.cell_size
+                - grid.cell_size;
+            if n % 2 == 0 {
+                // Onto a face of the cell along one axis, then a few ulps off it.
+                let k = n / 2 % 3;
+                let face = ((p[k] - grid.origin[k]) / grid.cell_size).round() * grid.cell_size + grid.origin[k];
+                p[k] = f32::from_bits((face.to_bits() as i64 + (n as i64 / 6 % 41) - 20) as u32);
+            }
+            let (cell, clearance2) = grid.clearance(p);
+            assert_eq!(cell, grid.cell_index(p));
+            if clearance2 == 0.0 || !clearance2.is_finite() {
+                continue;
+            }
+            let fraction = [0.999999, 0.99, 0.5][n % 3];
+            let direction = if n % 4 == 0 {
+                Vec3::new(rng.normal() as f32, rng.normal() as f32, rng.normal() as f32).normalize()
+            } else {
+                // Towards the nearest face.
+                let rel = (p - grid.origin) / grid.cell_size;
+                let k = (0..3)
+                    .min_by(|&a, &b| {
+                        let d = |k: usize| (rel[k] - rel[k].round()).abs();
+                        d(a).total_cmp(&d(b))
+                    })
+                    .unwrap();
+                let mut d = Vec3::ZERO;
+                d[k] = if rel[k] > rel[k].round() { -1.0 } else { 1.0 };
+                d
+            };
+            let q = p + direction * (clearance2.sqrt() * fraction);
+            if (q - p).length_squared() < clearance2 {
+                assert_eq!(grid.cell_index(q), cell, "{p} moved to {q} within its clearance {clearance2}");
+                moved_far += 1;
+            }
+        }
+        assert!(moved_far > 100_000, "{moved_far} points moved within their clearance");
+    }
 
     #[test]
     fn scan_is_exclusive() {

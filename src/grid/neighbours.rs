@@ -86,9 +86,15 @@ pub struct VerletList {
     skin: f32,
     /// The bridge reach (0 when dry) plus the skin.
     margin: f32,
-    /// Scratch: each particle's cell, in this list's grid at a build, in the binning grid when
-    /// ordering the rows.
+    /// Scratch: each particle's cell in this list's grid at a build.
     cell_of: Vec<u32>,
+    /// Each particle's cell in the binning grid at the last build, and the squared distance it
+    /// may move from there while certainly staying in that cell (`GridSpec::clearance`): most
+    /// particles of a dense bed move less, and their cell need not be computed each step.
+    origin_cells: Vec<u32>,
+    origin_clearance2: Vec<f32>,
+    /// Each particle's cell in the binning grid at the positions of this update.
+    current_cells: Vec<u32>,
     /// Each particle's cell in the binning grid when the rows were last ordered; empty when they
     /// have not been since the last build.
     ordered_cells: Vec<u32>,
@@ -112,6 +118,9 @@ impl VerletList {
             skin,
             margin,
             cell_of: Vec::new(),
+            origin_cells: Vec::new(),
+            origin_clearance2: Vec::new(),
+            current_cells: Vec::new(),
             ordered_cells: Vec::new(),
             stale: Vec::new(),
             cells: CellLists::default(),
@@ -145,46 +154,56 @@ impl VerletList {
     /// half the skin since the last build, and orders each particle's candidates as the 27-cell
     /// search of `order_grid` (the binning grid) at `position` would visit them.
     pub fn update(&mut self, position: &[Vec4], order_grid: &GridSpec) {
-        if !self.holds(position) {
+        if !self.holds(position, order_grid) {
             self.cell_of.clear();
             self.cell_of.extend(position.iter().map(|x| self.grid.cell_index(x.truncate())));
             counting_sort(&self.cell_of, self.grid.num_cells(), &mut self.cells);
             self.list = NeighbourList::build(&self.grid, &self.cells, position, self.margin);
             self.origin.clear();
             self.origin.extend_from_slice(position);
+            (self.origin_cells, self.origin_clearance2) =
+                position.par_iter().with_min_len(4096).map(|x| order_grid.clearance(x.truncate())).unzip();
+            self.current_cells.clone_from(&self.origin_cells);
             self.ordered_cells.clear();
             self.builds += 1;
         }
-        self.order_by_cells(position, order_grid);
+        self.order_by_cells();
     }
 
-    /// Whether the list built at `origin` still holds every pair that can touch at `position`.
-    fn holds(&self, position: &[Vec4]) -> bool {
+    /// Whether the list built at `origin` still holds every pair that can touch at `position`;
+    /// while it does, puts each particle's cell in `order_grid` at `position` in `current_cells`
+    /// (from the same displacement: within its clearance a particle is in its cell of the build).
+    fn holds(&mut self, position: &[Vec4], order_grid: &GridSpec) -> bool {
         if self.skin <= 0.0 || position.len() != self.origin.len() {
             return false;
         }
         let limit = (0.5 * self.skin) * (0.5 * self.skin);
-        position.par_iter().zip(self.origin.par_iter()).with_min_len(4096).all(|(x, x0)| {
-            // Not `>`: a NaN displacement rebuilds too.
-            (x.truncate() - x0.truncate()).length_squared() <= limit && x.w == x0.w
-        })
+        self.current_cells.resize(position.len(), 0);
+        let origin = self.origin.par_iter().zip(self.origin_cells.par_iter().zip(self.origin_clearance2.par_iter()));
+        self.current_cells.par_iter_mut().zip(position.par_iter().zip(origin)).with_min_len(4096).all(
+            |(cell, (x, (x0, (&origin_cell, &clearance2))))| {
+                let moved2 = (x.truncate() - x0.truncate()).length_squared();
+                *cell = if moved2 < clearance2 { origin_cell } else { order_grid.cell_index(x.truncate()) };
+                // Not `>`: a NaN displacement rebuilds too.
+                moved2 <= limit && x.w == x0.w
+            },
+        )
     }
 
-    /// Sorts each row by (cell of the partner in `grid` at `position`, partner index): the order
+    /// Sorts each row by (cell of the partner in `current_cells`, partner index): the order
     /// in which a 27-cell search visits them (cells z, y, x ascending, each in index order). The
     /// contact pass sums forces and packs history rows in this order, so the CPU stepper gives
     /// the GPU's search order at every step, however old the list, and a resumed run continues bit
     /// for bit. The rows change little from step to step: insertion sort, and between builds
     /// only of the rows holding a particle that changed cell since the last ordering (the list is
     /// symmetric: those are the rows of its partners).
-    fn order_by_cells(&mut self, position: &[Vec4], grid: &GridSpec) {
-        self.cell_of.clear();
-        self.cell_of.par_extend(position.par_iter().with_min_len(4096).map(|x| grid.cell_index(x.truncate())));
-        let all_stale = self.ordered_cells.len() != position.len();
+    fn order_by_cells(&mut self) {
+        let n = self.current_cells.len();
+        let all_stale = self.ordered_cells.len() != n;
         self.stale.clear();
-        self.stale.resize(position.len(), all_stale);
+        self.stale.resize(n, all_stale);
         if !all_stale {
-            for (c, (now, before)) in self.cell_of.iter().zip(&self.ordered_cells).enumerate() {
+            for (c, (now, before)) in self.current_cells.iter().zip(&self.ordered_cells).enumerate() {
                 if now != before {
                     for &j in self.list.of(c) {
                         self.stale[j as usize] = true;
@@ -192,14 +211,14 @@ impl VerletList {
                 }
             }
         }
-        std::mem::swap(&mut self.ordered_cells, &mut self.cell_of);
+        std::mem::swap(&mut self.ordered_cells, &mut self.current_cells);
         let key = |j: u32| (self.ordered_cells[j as usize], j);
         let stale = &self.stale;
         // Rows of BUILD_CHUNK particles at a time, in parallel.
-        let mut chunks = Vec::with_capacity(position.len().div_ceil(BUILD_CHUNK));
+        let mut chunks = Vec::with_capacity(n.div_ceil(BUILD_CHUNK));
         let mut rest = self.list.items.as_mut_slice();
-        for first in (0..position.len()).step_by(BUILD_CHUNK) {
-            let last = (first + BUILD_CHUNK).min(position.len());
+        for first in (0..n).step_by(BUILD_CHUNK) {
+            let last = (first + BUILD_CHUNK).min(n);
             let rows = &self.list.offsets[first..=last];
             let (chunk, tail) = rest.split_at_mut((rows[rows.len() - 1] - rows[0]) as usize);
             chunks.push((rows, chunk));
