@@ -90,9 +90,12 @@ pub fn rel(a: f64, b: f64) -> f64 {
 }
 
 /// A flat square [x0, x0 + size] × [y0, y0 + size] at height z as an ASCII STL of n × n × 2
-/// triangles; returns the file path (in a fresh temporary directory named after `tag`).
+/// triangles; returns the file path (in a fresh temporary directory named after `tag`, one per
+/// call: tests running in parallel threads of one process must not rewrite each other's file).
 pub fn flat_mesh_stl(tag: &str, x0: f64, y0: f64, size: f64, z: f64, n: usize) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("granflow-{tag}-{}", std::process::id()));
+    static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+    let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let dir = std::env::temp_dir().join(format!("granflow-{tag}-{}-{call}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join("flat.stl");
     let mut text = String::from("solid flat\n");
