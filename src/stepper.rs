@@ -1,11 +1,10 @@
 //! The one interface of the CPU and GPU steppers, and the simulation state they advance.
 
-use crate::cpu::contacts::occupied;
 use crate::layout::{ContactSummary, WALL_PARTNER};
 use crate::record::{Recorder, StepWork};
 use crate::world::World;
 use crate::world::inflow::{InflowProgress, feed, owing};
-use crate::world::particles::{NewParticle, Particles};
+use crate::world::particles::{NewParticle, Particles, occupied};
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};

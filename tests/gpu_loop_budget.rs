@@ -25,7 +25,7 @@
 mod support;
 
 use glam::{Vec3, Vec4};
-use granflow::cpu::contacts::{ContactInputs, ContactOutputs, ContactScratch, occupied, particle_contacts};
+use granflow::cpu::contacts::{ContactInputs, ContactOutputs, ContactScratch, particle_contacts};
 use granflow::gpu::binning::{BinningTotals, GpuBinning, RANK_MAX, SORT_MAX, TOTAL_LEN};
 use granflow::gpu::contact_pass::{ContactPassOutput, GpuContactPass};
 use granflow::gpu::context::GpuContext;
@@ -35,7 +35,7 @@ use granflow::grid::{self, CellLists, GridSpec};
 use granflow::layout::*;
 use granflow::physics::wall_geometry::{closest_point_on_plane, closest_point_on_triangle};
 use granflow::world::World;
-use granflow::world::particles::Particles;
+use granflow::world::particles::{Particles, occupied};
 use granflow::world::sizes::Rng;
 use serde_json::json;
 use std::sync::Arc;

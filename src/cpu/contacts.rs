@@ -24,7 +24,7 @@ use crate::physics::wall_geometry::{
 };
 use crate::physics::{normal_force, rolling_torque, tangential_force};
 use crate::world::World;
-use crate::world::particles::{Particles, liquid_given_to, sphere_inertia};
+use crate::world::particles::{Particles, liquid_given_to, occupied, sphere_inertia};
 use glam::{Vec3, Vec4};
 
 /// Read-only inputs of the contact pass.
@@ -724,10 +724,4 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
     *out.force = force.extend(liquid);
     *out.torque = torque.extend(0.0);
     *out.summary = summary;
-}
-
-/// The occupied front of a packed slot row.
-pub fn occupied<T>(row: &[T], key: impl Fn(&T) -> u32) -> &[T] {
-    let end = row.iter().position(|s| key(s) == EMPTY_SLOT).unwrap_or(row.len());
-    &row[..end]
 }

@@ -8,10 +8,16 @@ pub fn sphere_inertia(mass: f32, radius: f32) -> f32 {
     0.4 * mass * radius * radius
 }
 
+/// The occupied front of a packed history row (`key` is the slot's partner or primitive).
+pub fn occupied<T>(row: &[T], key: impl Fn(&T) -> u32) -> &[T] {
+    let end = row.iter().position(|s| key(s) == EMPTY_SLOT).unwrap_or(row.len());
+    &row[..end]
+}
+
 /// The liquid that the particle owning history `row` gave its bridge with particle `partner`
 /// [m^3] (0 when the row holds no such contact). A bridge holds both sides' shares.
 pub fn liquid_given_to(row: &[ContactSlot], partner: u32) -> f32 {
-    row.iter().take_while(|s| s.partner != EMPTY_SLOT).find(|s| s.partner == partner).map_or(0.0, |s| s.liquid_given)
+    occupied(row, |s| s.partner).iter().find(|s| s.partner == partner).map_or(0.0, |s| s.liquid_given)
 }
 
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -146,13 +152,13 @@ impl Particles {
     /// The occupied slots of every particle-particle history row.
     pub fn contacts_in_use(&self) -> impl Iterator<Item = &ContactSlot> {
         let slots = self.contacts.len() / self.len().max(1);
-        self.contacts.chunks(slots.max(1)).flat_map(|row| row.iter().take_while(|c| c.partner != EMPTY_SLOT))
+        self.contacts.chunks(slots.max(1)).flat_map(|row| occupied(row, |c| c.partner))
     }
 
     /// The occupied slots of every wall history row.
     pub fn wall_contacts_in_use(&self) -> impl Iterator<Item = &WallContactSlot> {
         let slots = self.wall_contacts.len() / self.len().max(1);
-        self.wall_contacts.chunks(slots.max(1)).flat_map(|row| row.iter().take_while(|c| c.primitive != EMPTY_SLOT))
+        self.wall_contacts.chunks(slots.max(1)).flat_map(|row| occupied(row, |c| c.primitive))
     }
 
     pub fn total_mass(&self) -> f64 {
