@@ -24,7 +24,7 @@
 
 mod support;
 
-use glam::{Vec3, Vec4};
+use glam::{Vec3, Vec3A, Vec4};
 use granflow::cpu::contacts::{ContactInputs, ContactOutputs, ContactScratch, particle_contacts};
 use granflow::gpu::binning::{BinningTotals, GpuBinning, RANK_MAX, SORT_MAX, TOTAL_LEN};
 use granflow::gpu::contact_pass::{ContactPassOutput, GpuContactPass};
@@ -350,14 +350,14 @@ fn modelled_passes(world: &World, p: &Particles, cells: &CellLists, lanes: std::
             let r = p.position[i].w;
             let (point, feature) = match prim.kind {
                 PRIMITIVE_TRIANGLE => {
-                    let cp = closest_point_on_triangle(x, prim.a.into(), prim.b.into(), prim.c.into());
-                    (cp.point, cp.feature)
+                    let cp = closest_point_on_triangle(x.into(), prim.a.into(), prim.b.into(), prim.c.into());
+                    (Vec3::from(cp.point), cp.feature)
                 }
                 PRIMITIVE_PLANE => {
                     if (x - Vec3::from(prim.a)).dot(prim.b.into()) <= 0.0 {
                         continue;
                     }
-                    (closest_point_on_plane(x, prim.a.into(), prim.b.into()), FEATURE_FACE)
+                    (closest_point_on_plane(x.into(), prim.a.into(), prim.b.into()).into(), FEATURE_FACE)
                 }
                 _ => panic!("the model handles triangles and planes"),
             };
@@ -687,9 +687,9 @@ fn sorted_mesh_stl(n: usize, x0: f64, side: f64, toward: Vec3) -> std::path::Pat
     }
     // The order the contact pass ranks candidates in: distance², then feature.
     let key = |t: &[[f64; 3]; 3]| {
-        let [a, b, c] = t.map(|v| Vec3::from_array(v.map(|x| x as f32)));
-        let cp = closest_point_on_triangle(toward, a, b, c);
-        (cp.point.distance_squared(toward), cp.feature)
+        let [a, b, c] = t.map(|v| Vec3A::from_array(v.map(|x| x as f32)));
+        let cp = closest_point_on_triangle(toward.into(), a, b, c);
+        (Vec3::from(cp.point).distance_squared(toward), cp.feature)
     };
     triangles.sort_by(|a, b| key(b).partial_cmp(&key(a)).unwrap());
     let mut text = String::from("solid sorted\n");

@@ -3,7 +3,7 @@
 //! `overlap_rate` = dδ/dt (positive while approaching); returned forces act on the particle.
 
 use crate::layout::{ContactParams, MODEL_HERTZ};
-use glam::Vec3;
+use glam::Vec3A;
 
 /// The normal part of a contact.
 #[derive(Clone, Copy, Debug)]
@@ -43,9 +43,9 @@ pub fn normal_force(params: &ContactParams, overlap: f32, overlap_rate: f32, m_e
 /// The tangential part of a contact.
 #[derive(Clone, Copy, Debug)]
 pub struct TangentialContact {
-    pub force: Vec3,
+    pub force: Vec3A,
     /// Updated spring displacement ξ to store in the contact history.
-    pub spring: Vec3,
+    pub spring: Vec3A,
     /// Energy dissipated this step by the dashpot [J].
     pub damping_work: f32,
     /// Frictional work of sliding this step [J].
@@ -56,11 +56,11 @@ pub struct TangentialContact {
 
 /// Rotates the stored spring into the current tangent plane keeping its length, as contacts roll
 /// (Cundall & Strack 1979; the rescaling as in LIGGGHTS' tangential history).
-pub fn project_onto_tangent_plane(spring: Vec3, normal: Vec3) -> Vec3 {
+pub fn project_onto_tangent_plane(spring: Vec3A, normal: Vec3A) -> Vec3A {
     let length2 = spring.length_squared();
     let projected = spring - normal * spring.dot(normal);
     let projected2 = projected.length_squared();
-    if projected2 > 0.0 { projected * (length2 / projected2).sqrt() } else { Vec3::ZERO }
+    if projected2 > 0.0 { projected * (length2 / projected2).sqrt() } else { Vec3A::ZERO }
 }
 
 /// Cundall-Strack tangential force: incremental spring ξ += v_t dt with per-contact history,
@@ -69,9 +69,9 @@ pub fn project_onto_tangent_plane(spring: Vec3, normal: Vec3) -> Vec3 {
 #[inline(always)]
 pub fn tangential_force(
     params: &ContactParams,
-    spring: Vec3,
-    normal: Vec3,
-    tangential_velocity: Vec3,
+    spring: Vec3A,
+    normal: Vec3A,
+    tangential_velocity: Vec3A,
     normal_force: f32,
     normal_stiffness: f32,
     m_eff: f32,
@@ -90,7 +90,7 @@ pub fn tangential_force(
         TangentialContact { force: trial, spring, damping_work, sliding_work: 0.0, elastic_energy }
     } else {
         let force = trial * (cap / trial_magnitude);
-        let new_spring = if stiffness > 0.0 { -force / stiffness } else { Vec3::ZERO };
+        let new_spring = if stiffness > 0.0 { -force / stiffness } else { Vec3A::ZERO };
         // Work the contact absorbs, less what its spring now stores, is lost to friction.
         let elastic_energy = 0.5 * stiffness * new_spring.length_squared();
         let absorbed = -force.dot(tangential_velocity) * dt;
@@ -102,9 +102,9 @@ pub fn tangential_force(
 /// The rolling resistance of a contact.
 #[derive(Clone, Copy, Debug)]
 pub struct RollingContact {
-    pub torque: Vec3,
+    pub torque: Vec3A,
     /// Updated elastic rolling torque to store in the contact history.
-    pub spring_torque: Vec3,
+    pub spring_torque: Vec3A,
     /// Energy dissipated this step by the rolling dashpot [J].
     pub damping_work: f32,
     /// Plastic work of rolling at the torque cap this step [J].
@@ -121,9 +121,9 @@ pub struct RollingContact {
 #[inline(always)]
 pub fn rolling_torque(
     params: &ContactParams,
-    spring_torque: Vec3,
-    normal: Vec3,
-    relative_angular_velocity: Vec3,
+    spring_torque: Vec3A,
+    normal: Vec3A,
+    relative_angular_velocity: Vec3A,
     normal_force: f32,
     normal_stiffness: f32,
     rolling_radius: f32,
@@ -132,8 +132,8 @@ pub fn rolling_torque(
 ) -> RollingContact {
     if params.rolling_friction <= 0.0 || normal_force <= 0.0 {
         return RollingContact {
-            torque: Vec3::ZERO,
-            spring_torque: Vec3::ZERO,
+            torque: Vec3A::ZERO,
+            spring_torque: Vec3A::ZERO,
             damping_work: 0.0,
             plastic_work: 0.0,
             elastic_energy: 0.0,

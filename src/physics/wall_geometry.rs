@@ -3,18 +3,18 @@
 //! contact twice at shared edges and vertices.
 
 use crate::layout::{FEATURE_EDGE, FEATURE_FACE, FEATURE_VERTEX};
-use glam::Vec3;
+use glam::Vec3A;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ClosestPoint {
-    pub point: Vec3,
+    pub point: Vec3A,
     /// `FEATURE_FACE`, `FEATURE_EDGE` or `FEATURE_VERTEX`.
     pub feature: u32,
 }
 
 /// Closest point of triangle abc to p, by Voronoi regions (Ericson 5.1.5), with the feature
 /// (face interior, edge, vertex) that holds it.
-pub fn closest_point_on_triangle(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> ClosestPoint {
+pub fn closest_point_on_triangle(p: Vec3A, a: Vec3A, b: Vec3A, c: Vec3A) -> ClosestPoint {
     let ab = b - a;
     let ac = c - a;
     let ap = p - a;
@@ -57,14 +57,14 @@ pub fn closest_point_on_triangle(p: Vec3, a: Vec3, b: Vec3, c: Vec3) -> ClosestP
 }
 
 /// Closest point of an infinite plane through `point` with unit `normal`.
-pub fn closest_point_on_plane(p: Vec3, point: Vec3, normal: Vec3) -> Vec3 {
+pub fn closest_point_on_plane(p: Vec3A, point: Vec3A, normal: Vec3A) -> Vec3A {
     p - normal * (p - point).dot(normal)
 }
 
 /// Closest point on the curved surface of a finite cylinder (axis a→b, radius), or None when p
 /// projects outside the axis span or lies on the axis. The ends are open: a roll feeder's end
 /// plates, where present, are separate walls.
-pub fn closest_point_on_cylinder(p: Vec3, a: Vec3, b: Vec3, radius: f32) -> Option<Vec3> {
+pub fn closest_point_on_cylinder(p: Vec3A, a: Vec3A, b: Vec3A, radius: f32) -> Option<Vec3A> {
     let axis = b - a;
     let t = (p - a).dot(axis) / axis.length_squared();
     if !(0.0..=1.0).contains(&t) {
@@ -81,7 +81,7 @@ pub fn closest_point_on_cylinder(p: Vec3, a: Vec3, b: Vec3, radius: f32) -> Opti
 
 /// Distance under which two contact points count as one: relative to the particle radius, plus
 /// the f32 resolution of the coordinates (plant meshes sit metres from the origin).
-pub fn same_point_tolerance(point: Vec3, radius: f32) -> f32 {
+pub fn same_point_tolerance(point: Vec3A, radius: f32) -> f32 {
     1e-4 * radius + 4.0 * f32::EPSILON * point.abs().max_element()
 }
 
@@ -91,9 +91,9 @@ pub fn same_point_tolerance(point: Vec3, radius: f32) -> f32 {
 /// of a flat or convex mesh), or when it is an edge or vertex contact whose point lies in the plane
 /// of an accepted face contact (a neighbour's edge seen through the face of a flat mesh).
 pub fn is_duplicate_contact(
-    candidate_point: Vec3,
+    candidate_point: Vec3A,
     candidate_feature: u32,
-    accepted: [Vec3; 3],
+    accepted: [Vec3A; 3],
     accepted_feature: u32,
     radius: f32,
 ) -> bool {
@@ -115,21 +115,21 @@ mod tests {
 
     #[test]
     fn closest_point_regions() {
-        let (a, b, c) = (Vec3::ZERO, Vec3::X, Vec3::Y);
-        let face = closest_point_on_triangle(Vec3::new(0.2, 0.2, 1.0), a, b, c);
-        assert!((face.point - Vec3::new(0.2, 0.2, 0.0)).length() < 1e-7 && face.feature == FEATURE_FACE);
-        let edge = closest_point_on_triangle(Vec3::new(0.5, -1.0, 0.3), a, b, c);
-        assert_eq!(edge, ClosestPoint { point: Vec3::new(0.5, 0.0, 0.0), feature: FEATURE_EDGE });
-        let hyp = closest_point_on_triangle(Vec3::new(1.0, 1.0, 0.0), a, b, c);
-        assert!((hyp.point - Vec3::new(0.5, 0.5, 0.0)).length() < 1e-7 && hyp.feature == FEATURE_EDGE);
-        let vertex = closest_point_on_triangle(Vec3::new(-1.0, -1.0, 2.0), a, b, c);
+        let (a, b, c) = (Vec3A::ZERO, Vec3A::X, Vec3A::Y);
+        let face = closest_point_on_triangle(Vec3A::new(0.2, 0.2, 1.0), a, b, c);
+        assert!((face.point - Vec3A::new(0.2, 0.2, 0.0)).length() < 1e-7 && face.feature == FEATURE_FACE);
+        let edge = closest_point_on_triangle(Vec3A::new(0.5, -1.0, 0.3), a, b, c);
+        assert_eq!(edge, ClosestPoint { point: Vec3A::new(0.5, 0.0, 0.0), feature: FEATURE_EDGE });
+        let hyp = closest_point_on_triangle(Vec3A::new(1.0, 1.0, 0.0), a, b, c);
+        assert!((hyp.point - Vec3A::new(0.5, 0.5, 0.0)).length() < 1e-7 && hyp.feature == FEATURE_EDGE);
+        let vertex = closest_point_on_triangle(Vec3A::new(-1.0, -1.0, 2.0), a, b, c);
         assert_eq!(vertex, ClosestPoint { point: a, feature: FEATURE_VERTEX });
     }
 
     #[test]
     fn cylinder_surface_point() {
-        let q = closest_point_on_cylinder(Vec3::new(2.0, 0.0, 0.5), Vec3::ZERO, Vec3::Z, 0.5).unwrap();
-        assert!((q - Vec3::new(0.5, 0.0, 0.5)).length() < 1e-7);
-        assert!(closest_point_on_cylinder(Vec3::new(2.0, 0.0, 1.5), Vec3::ZERO, Vec3::Z, 0.5).is_none());
+        let q = closest_point_on_cylinder(Vec3A::new(2.0, 0.0, 0.5), Vec3A::ZERO, Vec3A::Z, 0.5).unwrap();
+        assert!((q - Vec3A::new(0.5, 0.0, 0.5)).length() < 1e-7);
+        assert!(closest_point_on_cylinder(Vec3A::new(2.0, 0.0, 1.5), Vec3A::ZERO, Vec3A::Z, 0.5).is_none());
     }
 }

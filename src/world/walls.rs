@@ -341,7 +341,9 @@ pub fn bin_walls(primitives: &[WallPrimitive], grid: &GridSpec, max_radius: f32)
 fn surface_distance(prim: &WallPrimitive, p: Vec3) -> f32 {
     let (a, b) = (Vec3::from(prim.a), Vec3::from(prim.b));
     match prim.kind {
-        PRIMITIVE_TRIANGLE => closest_point_on_triangle(p, a, b, Vec3::from(prim.c)).point.distance(p),
+        PRIMITIVE_TRIANGLE => {
+            closest_point_on_triangle(p.into(), a.into(), b.into(), prim.c.into()).point.distance(p.into())
+        }
         PRIMITIVE_PLANE => (p - a).dot(b).abs(),
         _ => {
             let axis = b - a;
@@ -366,7 +368,7 @@ mod tests {
         let (a, b) = (Vec3::from(prim.a).as_dvec3(), Vec3::from(prim.b).as_dvec3());
         match prim.kind {
             PRIMITIVE_TRIANGLE => {
-                let q = closest_point_on_triangle(p.as_vec3(), a.as_vec3(), b.as_vec3(), Vec3::from(prim.c));
+                let q = closest_point_on_triangle(p.as_vec3a(), a.as_vec3a(), b.as_vec3a(), prim.c.into());
                 q.point.as_dvec3().distance(p)
             }
             PRIMITIVE_PLANE => (p - a).dot(b.normalize()).abs(),
