@@ -14,7 +14,7 @@ use crate::world::World;
 use crate::world::inflow::InflowProgress;
 use crate::world::particles::{occupied, sphere_inertia};
 use contacts::{ContactInputs, ContactOutputs, ContactScratch, particle_contacts};
-use glam::Vec3;
+use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 use std::sync::Arc;
 
@@ -52,6 +52,18 @@ impl PhaseTimes {
     pub fn total(&self) -> f64 {
         self.integrate + self.inflow_outflow + self.neighbours + self.contacts + self.recording
     }
+}
+
+/// Half a velocity-Verlet kick of one particle (velocity `v`, angular velocity `w`, force `f`,
+/// torque `t`, radius); the closing kick (after the contact pass) also adopts the free liquid the
+/// contact pass left in `f.w`.
+#[allow(clippy::too_many_arguments)]
+fn half_kick(v: &mut Vec4, w: &mut Vec4, f: &Vec4, t: &Vec4, radius: f32, g: Vec3, dt: f32, closing: bool) {
+    let mass = v.w;
+    let accel = f.truncate() / mass + g;
+    *v = (v.truncate() + accel * (0.5 * dt)).extend(mass);
+    let alpha = t.truncate() / sphere_inertia(mass, radius);
+    *w = (w.truncate() + alpha * (0.5 * dt)).extend(if closing { f.w } else { w.w });
 }
 
 /// The state at t = 0: the fills, nothing inserted yet.
@@ -114,32 +126,31 @@ impl CpuStepper {
         self.row_lengths_known = false;
     }
 
-    /// Half a velocity-Verlet kick; the closing kick (after the contact pass) also adopts the free
-    /// liquid the contact pass left in `force.w`.
-    fn half_kick(&mut self, closing: bool) {
-        let dt = self.world.params.dt;
-        let g = Vec3::from(self.world.params.gravity);
+    /// The opening half kick and the drift of velocity Verlet, in one sweep.
+    fn kick_and_drift(&mut self) {
+        let (dt, g) = (self.world.params.dt, Vec3::from(self.world.params.gravity));
+        let p = &mut self.state.particles;
+        p.velocity
+            .par_iter_mut()
+            .zip(p.angular_velocity.par_iter_mut())
+            .zip(p.force.par_iter().zip(p.torque.par_iter()).zip(p.position.par_iter_mut()))
+            .with_min_len(1024)
+            .for_each(|((v, w), ((f, t), x))| {
+                half_kick(v, w, f, t, x.w, g, dt, false);
+                *x = (x.truncate() + v.truncate() * dt).extend(x.w);
+            });
+    }
+
+    /// The closing half kick, after the contact pass.
+    fn closing_kick(&mut self) {
+        let (dt, g) = (self.world.params.dt, Vec3::from(self.world.params.gravity));
         let p = &mut self.state.particles;
         p.velocity
             .par_iter_mut()
             .zip(p.angular_velocity.par_iter_mut())
             .zip(p.force.par_iter().zip(p.torque.par_iter()).zip(p.position.par_iter()))
             .with_min_len(1024)
-            .for_each(|((v, w), ((f, t), x))| {
-                let mass = v.w;
-                let accel = f.truncate() / mass + g;
-                *v = (v.truncate() + accel * (0.5 * dt)).extend(mass);
-                let alpha = t.truncate() / sphere_inertia(mass, x.w);
-                *w = (w.truncate() + alpha * (0.5 * dt)).extend(if closing { f.w } else { w.w });
-            });
-    }
-
-    fn drift(&mut self) {
-        let dt = self.world.params.dt;
-        let p = &mut self.state.particles;
-        p.position.par_iter_mut().zip(p.velocity.par_iter()).with_min_len(1024).for_each(|(x, v)| {
-            *x = (x.truncate() + v.truncate() * dt).extend(x.w);
-        });
+            .for_each(|((v, w), ((f, t), x))| half_kick(v, w, f, t, x.w, g, dt, true));
     }
 
     /// How many times the neighbour list was built.
@@ -260,8 +271,7 @@ impl CpuStepper {
             self.reorder();
         }
         lap(&mut self.timings.neighbours);
-        self.half_kick(false);
-        self.drift();
+        self.kick_and_drift();
         lap(&mut self.timings.integrate);
         self.state.time += self.world.params.dt as f64;
         self.state.step += 1;
@@ -277,7 +287,7 @@ impl CpuStepper {
         lap(&mut self.timings.neighbours);
         self.contact_pass();
         lap(&mut self.timings.contacts);
-        self.half_kick(true);
+        self.closing_kick();
         lap(&mut self.timings.integrate);
         let totals = PassTotals::of(&self.state.particles, &self.summaries);
         self.report(recorder, &totals);
