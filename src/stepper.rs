@@ -63,7 +63,7 @@ impl SimState {
         let lo = Vec3::from(world.params.domain_min);
         let hi = Vec3::from(world.params.domain_max);
         let p = &self.particles;
-        let inside = |x: &glam::Vec4| x.truncate().cmpge(lo).all() && x.truncate().cmplt(hi).all();
+        let inside = |x: &Vec4| inside_domain(world, *x);
         if p.position.par_iter().with_min_len(4096).all(inside) {
             return;
         }
@@ -140,8 +140,15 @@ impl SimState {
     }
 }
 
-/// Particles a chunk of `PassTotals::of`: fixed, so that the sums do not depend on the threads.
-const TOTALS_CHUNK: usize = 4096;
+/// Whether a particle centred at `x` is inside the domain (the lower faces included, the upper
+/// not); one outside it has left.
+pub fn inside_domain(world: &World, x: Vec4) -> bool {
+    let (lo, hi) = (Vec3::from(world.params.domain_min), Vec3::from(world.params.domain_max));
+    x.truncate().cmpge(lo).all() && x.truncate().cmplt(hi).all()
+}
+
+/// Particles a chunk of `PassTotals`: fixed, so that the sums do not depend on the threads.
+pub const TOTALS_CHUNK: usize = 4096;
 
 /// What a contact pass's per-particle summaries add up to, with the checks of the state after it:
 /// one pass over the particles in fixed chunks, each summed in order and the chunks summed in
@@ -170,22 +177,32 @@ impl PassTotals {
                 let mut t = PassTotals::default();
                 for (k, s) in chunk.iter().enumerate() {
                     let i = c * TOTALS_CHUNK + k;
-                    t.work += StepWork::of(s);
-                    t.overflow += Overflow { contact: s.contact_overflow as u64, wall: s.wall_overflow as u64 };
-                    t.elastic_energy += s.elastic_energy as f64;
-                    t.deepen(s.max_overlap_ratio, i);
-                    if t.non_finite.is_none()
-                        && !(particles.position[i].is_finite() && particles.velocity[i].is_finite())
-                    {
-                        t.non_finite = Some(i);
-                    }
-                    if s.new_wall_contacts > 0 {
-                        t.impact_rows.push(i);
-                    }
+                    t.add(i, s, particles.position[i], particles.velocity[i]);
                 }
                 t
             })
             .collect();
+        PassTotals::sum(chunks)
+    }
+
+    /// Adds particle `i`, its summary and its position and velocity after the step; the
+    /// particles of a chunk come in ascending order.
+    #[inline]
+    pub fn add(&mut self, i: usize, s: &ContactSummary, position: Vec4, velocity: Vec4) {
+        self.work += StepWork::of(s);
+        self.overflow += Overflow { contact: s.contact_overflow as u64, wall: s.wall_overflow as u64 };
+        self.elastic_energy += s.elastic_energy as f64;
+        self.deepen(s.max_overlap_ratio, i);
+        if self.non_finite.is_none() && !(position.is_finite() && velocity.is_finite()) {
+            self.non_finite = Some(i);
+        }
+        if s.new_wall_contacts > 0 {
+            self.impact_rows.push(i);
+        }
+    }
+
+    /// The totals of consecutive chunks of `TOTALS_CHUNK` particles, in order.
+    pub fn sum(chunks: Vec<PassTotals>) -> PassTotals {
         chunks.into_iter().fold(PassTotals::default(), |mut total, t| {
             total.merge(t);
             total

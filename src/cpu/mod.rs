@@ -9,7 +9,7 @@ use crate::grid::neighbours::VerletList;
 use crate::grid::{CellLists, counting_sort};
 use crate::layout::{ContactSlot, ContactSummary, WALL_NEW_CONTACT};
 use crate::record::{Recorder, WallImpact};
-use crate::stepper::{Blowup, PassTotals, SimState, Stepper, check_blowup};
+use crate::stepper::{Blowup, PassTotals, SimState, Stepper, TOTALS_CHUNK, check_blowup, inside_domain};
 use crate::world::World;
 use crate::world::inflow::InflowProgress;
 use crate::world::particles::{occupied, sphere_inertia};
@@ -126,31 +126,48 @@ impl CpuStepper {
         self.row_lengths_known = false;
     }
 
-    /// The opening half kick and the drift of velocity Verlet, in one sweep.
-    fn kick_and_drift(&mut self) {
+    /// The opening half kick and the drift of velocity Verlet, in one sweep; returns whether
+    /// every particle is still inside the domain (`SimState::remove_outflow` has nothing to do).
+    fn kick_and_drift(&mut self) -> bool {
         let (dt, g) = (self.world.params.dt, Vec3::from(self.world.params.gravity));
+        let world = &*self.world;
         let p = &mut self.state.particles;
         p.velocity
             .par_iter_mut()
             .zip(p.angular_velocity.par_iter_mut())
             .zip(p.force.par_iter().zip(p.torque.par_iter()).zip(p.position.par_iter_mut()))
             .with_min_len(1024)
-            .for_each(|((v, w), ((f, t), x))| {
+            .map(|((v, w), ((f, t), x))| {
                 half_kick(v, w, f, t, x.w, g, dt, false);
                 *x = (x.truncate() + v.truncate() * dt).extend(x.w);
-            });
+                inside_domain(world, *x)
+            })
+            .reduce(|| true, |a, b| a && b)
     }
 
-    /// The closing half kick, after the contact pass.
-    fn closing_kick(&mut self) {
+    /// The closing half kick, after the contact pass, in one sweep with the totals of the pass's
+    /// summaries (`PassTotals::of`, summed in its chunks and order).
+    fn closing_kick(&mut self) -> PassTotals {
         let (dt, g) = (self.world.params.dt, Vec3::from(self.world.params.gravity));
+        let summaries = &self.summaries;
         let p = &mut self.state.particles;
-        p.velocity
-            .par_iter_mut()
-            .zip(p.angular_velocity.par_iter_mut())
-            .zip(p.force.par_iter().zip(p.torque.par_iter()).zip(p.position.par_iter()))
-            .with_min_len(1024)
-            .for_each(|((v, w), ((f, t), x))| half_kick(v, w, f, t, x.w, g, dt, true));
+        const C: usize = TOTALS_CHUNK;
+        let chunks = p
+            .velocity
+            .par_chunks_mut(C)
+            .zip(p.angular_velocity.par_chunks_mut(C))
+            .zip(p.force.par_chunks(C).zip(p.torque.par_chunks(C)).zip(p.position.par_chunks(C)))
+            .enumerate()
+            .map(|(c, ((v, w), ((f, t), x)))| {
+                let mut totals = PassTotals::default();
+                for k in 0..v.len() {
+                    half_kick(&mut v[k], &mut w[k], &f[k], &t[k], x[k].w, g, dt, true);
+                    totals.add(c * C + k, &summaries[c * C + k], x[k], v[k]);
+                }
+                totals
+            })
+            .collect();
+        PassTotals::sum(chunks)
     }
 
     /// How many times the neighbour list was built.
@@ -271,12 +288,14 @@ impl CpuStepper {
             self.reorder();
         }
         lap(&mut self.timings.neighbours);
-        self.kick_and_drift();
+        let all_inside = self.kick_and_drift();
         lap(&mut self.timings.integrate);
         self.state.time += self.world.params.dt as f64;
         self.state.step += 1;
         let before = self.state.particles.len();
-        self.state.remove_outflow(&self.world);
+        if !all_inside {
+            self.state.remove_outflow(&self.world);
+        }
         let kept = self.state.particles.len();
         self.state.insert_inflow(&self.world, &mut self.warnings);
         if kept != before || self.state.particles.len() != kept {
@@ -287,9 +306,8 @@ impl CpuStepper {
         lap(&mut self.timings.neighbours);
         self.contact_pass();
         lap(&mut self.timings.contacts);
-        self.closing_kick();
+        let totals = self.closing_kick();
         lap(&mut self.timings.integrate);
-        let totals = PassTotals::of(&self.state.particles, &self.summaries);
         self.report(recorder, &totals);
         self.state.absorb(&totals);
         let result = check_blowup(&self.world, &self.state, &self.summaries, &totals);
