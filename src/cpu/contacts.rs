@@ -130,7 +130,7 @@ fn resolve_contact(
     radius: f32,
     m_eff: f32,
     r_eff: f32,
-    rolling_inertia: f32,
+    rolling_inertia: impl FnOnce() -> f32,
     spring: Vec3A,
     spring_torque: Vec3A,
     dt: f32,
@@ -402,8 +402,8 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
     let mut used = 0usize;
     // Sum of the liquid shares of the bridges formed this step.
     let mut new_bridge_shares = 0.0f32;
-    let carried = &mut carried[..slots.div_ceil(32)];
-    carried.fill(0);
+    // All of it: a fixed-size clear is a few stores, a slice's a call to memset.
+    *carried = [0; 32];
     for &j in inp.neighbours.of(i) {
         let j = j as usize;
         let pj = inp.position[j];
@@ -449,9 +449,11 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
         let mut result = ContactResult::default();
         if touching {
             let overlap = -gap;
-            let lever_i = sphere_inertia(mass, radius) + mass * radius * radius;
-            let lever_j = sphere_inertia(mass_j, pj.w) + mass_j * pj.w * pj.w;
-            let rolling_inertia = lever_i * lever_j / (lever_i + lever_j);
+            let rolling_inertia = || {
+                let lever_i = sphere_inertia(mass, radius) + mass * radius * radius;
+                let lever_j = sphere_inertia(mass_j, pj.w) + mass_j * pj.w * pj.w;
+                lever_i * lever_j / (lever_i + lever_j)
+            };
             result = resolve_contact(
                 table,
                 normal,
@@ -664,7 +666,7 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
         let mut result = ContactResult::default();
         if touching {
             let overlap = -gap;
-            let rolling_inertia = sphere_inertia(mass, radius) + mass * radius * radius;
+            let rolling_inertia = || sphere_inertia(mass, radius) + mass * radius * radius;
             result = resolve_contact(
                 table,
                 normal,

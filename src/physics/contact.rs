@@ -118,6 +118,8 @@ pub struct RollingContact {
 /// capped at μ_r R_r F_n (a constant torque opposing rolling while it is mobilised), plus a
 /// viscous part C_r = 2 η_r sqrt(I_r k_r) below the cap. Because the torque is elastic below the
 /// cap it holds a sphere at rest and never drives a rotation backwards through zero.
+/// `rolling_inertia` gives I_r, called only for that viscous part (most contacts have no rolling
+/// friction: its two sphere inertias and a division were 3 % of a dry contact's instructions).
 #[inline(always)]
 pub fn rolling_torque(
     params: &ContactParams,
@@ -127,7 +129,7 @@ pub fn rolling_torque(
     normal_force: f32,
     normal_stiffness: f32,
     rolling_radius: f32,
-    rolling_inertia: f32,
+    rolling_inertia: impl FnOnce() -> f32,
     dt: f32,
 ) -> RollingContact {
     if params.rolling_friction <= 0.0 || normal_force <= 0.0 {
@@ -157,7 +159,7 @@ pub fn rolling_torque(
             elastic_energy: 0.5 * cap * cap / stiffness,
         }
     } else {
-        let damping = 2.0 * params.rolling_damping * (rolling_inertia * stiffness).sqrt();
+        let damping = 2.0 * params.rolling_damping * (rolling_inertia() * stiffness).sqrt();
         RollingContact {
             torque: spring - damping * rolling_velocity,
             spring_torque: spring,
