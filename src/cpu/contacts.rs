@@ -526,7 +526,7 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
         |prim: &WallPrimitive| &inp.wall_table[material * params.num_wall_materials as usize + prim.material as usize];
     let mut n_accepted = 0usize;
     // Most particles of a bed are far from every wall: nothing binned to their cell, no contact
-    // held (in the dense settle, 9 in 10 particles; this saves a fifth of their pass).
+    // held (in the dense settle 9 in 10 particles, which skip 57 instructions of about 1,300).
     if wall_held > 0 || !wall_cell.is_empty() {
         let bridge_reach = old_wall
             .iter()
