@@ -4,7 +4,7 @@ use anyhow::Result;
 use clap::{Parser, Subcommand};
 use granflow::run::{Backend, RunOptions};
 use std::io::IsTerminal;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -65,7 +65,7 @@ enum Command {
     },
 }
 
-fn check(case: &PathBuf) -> Result<()> {
+fn check(case: &Path) -> Result<()> {
     let world = granflow::world::load(case)?;
     let t = &world.timing;
     println!("case {} is valid", case.display());

@@ -274,7 +274,7 @@ fn capillary_forces_are_capped_at_overlap_and_vanish_beyond_rupture() {
     let sigma = SIGMA as f32;
     for (name, law) in LAWS {
         for partner in [r, 2.0 * r, 5.0 * r, 0.0] {
-            for theta in [0.0f32, 0.5236] {
+            for theta in [0.0f32, std::f32::consts::FRAC_PI_6] {
                 for v in [1e-4 * r * r * r, 1e-2 * r * r * r] {
                     let contact = law(v, 0.0, r, partner, sigma, theta);
                     assert!(contact > 0.0, "{name}: no force at contact");
@@ -352,7 +352,7 @@ fn bridge_share_values() {
 fn laws_are_symmetric_in_the_pair_and_continuous_at_the_wall_limit() {
     let r = RADIUS as f32;
     let sigma = SIGMA as f32;
-    for theta in [0.0f32, 0.5236] {
+    for theta in [0.0f32, std::f32::consts::FRAC_PI_6] {
         for v in [1e-4 * r * r * r, 1e-2 * r * r * r] {
             let rupture = rupture_distance(v, theta);
             for frac in [0.0f32, 0.3, 0.8] {
@@ -378,7 +378,7 @@ fn laws_stay_finite_and_attractive_on_extreme_inputs() {
     // up to and past 90°, size ratios of 1e-3 to 1e3, deep overlap to far beyond rupture.
     let r = RADIUS as f32;
     for partner in [0.0, 1e-3 * r, 0.5 * r, r, 7.0 * r, 1e3 * r] {
-        for theta in [0.0f32, 0.3, 0.8, 1.2, 1.5, 1.5707, 1.6, 2.5] {
+        for theta in [0.0f32, 0.3, 0.8, 1.2, 1.5, std::f32::consts::FRAC_PI_2 - 1e-4, 1.6, 2.5] {
             for v in [1e-15f32, 1e-9, 1e-5, 1e-2, 0.3, 3.0] {
                 let volume = v * r * r * r;
                 for frac in [-10.0f32, -0.5, 0.0, 1e-6, 0.01, 0.5, 0.99, 1.0, 5.0] {

@@ -80,8 +80,10 @@ fn scattered_spheres(
 
 /// The state at t = 0 with `particles` and the world's inflows not yet started.
 fn initial(world: &granflow::world::World, particles: &[granflow::world::particles::NewParticle]) -> SimState {
-    let mut state = SimState::default();
-    state.inflow = world.inflows.iter().map(granflow::world::inflow::InflowProgress::new).collect();
+    let mut state = SimState {
+        inflow: world.inflows.iter().map(granflow::world::inflow::InflowProgress::new).collect(),
+        ..Default::default()
+    };
     for (i, p) in particles.iter().enumerate() {
         state.particles.push(*p, i as u32, world.contact_slots(), world.wall_slots());
     }

@@ -50,7 +50,7 @@ fn sliding_and_sticking_regimes() {
     println!("sliding for θ >= {threshold:.2}°");
     for theta in [5.0, 15.0, 25.0, 35.0, 45.0, 50.0, 55.0, 65.0, 75.0, 85.0] {
         let (dv_t, r_domega) = impact(theta);
-        let th = (theta as f64).to_radians();
+        let th = theta.to_radians();
         let (v_t, v_n) = (SPEED as f64 * th.sin(), SPEED as f64 * th.cos());
         let (expected_dv, expected_rw) = if theta >= threshold {
             (-FRICTION * (1.0 + RESTITUTION) * v_n, 2.5 * FRICTION * (1.0 + RESTITUTION) * v_n)

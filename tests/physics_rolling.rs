@@ -60,8 +60,8 @@ fn at_rest_below_the_rolling_friction_angle() {
 
 #[test]
 fn rolls_without_slip_between_the_angles() {
-    for alpha in [10.0, 20.0, 35.0] {
-        let a = (alpha as f64).to_radians();
+    for alpha in [10.0f64, 20.0, 35.0] {
+        let a = alpha.to_radians();
         assert!(a.tan() <= 3.5 * FRICTION - 2.5 * ROLLING);
         let expected = 5.0 / 7.0 * G * (a.sin() - ROLLING * a.cos());
         let (accel, _) = slope(alpha);
@@ -75,8 +75,8 @@ fn rolls_without_slip_between_the_angles() {
 
 #[test]
 fn slides_beyond_the_slip_angle() {
-    for alpha in [45.0, 60.0] {
-        let a = (alpha as f64).to_radians();
+    for alpha in [45.0f64, 60.0] {
+        let a = alpha.to_radians();
         assert!(a.tan() > 3.5 * FRICTION - 2.5 * ROLLING);
         let expected = G * (a.sin() - FRICTION * a.cos());
         let (accel, _) = slope(alpha);

@@ -659,10 +659,10 @@ impl Stepper for GpuStepper {
     }
 
     fn state(&mut self) -> &SimState {
-        if self.device_ahead {
-            if let Err(blowup) = self.synchronise() {
-                self.pending_blowup = Some(blowup);
-            }
+        if self.device_ahead
+            && let Err(blowup) = self.synchronise()
+        {
+            self.pending_blowup = Some(blowup);
         }
         &self.state
     }

@@ -66,6 +66,7 @@ pub fn project_onto_tangent_plane(spring: Vec3A, normal: Vec3A) -> Vec3A {
 /// Cundall-Strack tangential force: incremental spring ξ += v_t dt with per-contact history,
 /// dashpot c_t = 2 ζ sqrt(m* k_t), Coulomb cap |F_t| <= μ F_n; on slip the spring is reset so that
 /// it alone carries the capped force, ξ = -F_t / k_t (as in Luding 2008, without the dashpot term).
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn tangential_force(
     params: &ContactParams,
@@ -120,6 +121,7 @@ pub struct RollingContact {
 /// cap it holds a sphere at rest and never drives a rotation backwards through zero.
 /// `rolling_inertia` gives I_r, called only for that viscous part (most contacts have no rolling
 /// friction: its two sphere inertias and a division were 3 % of a dry contact's instructions).
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub fn rolling_torque(
     params: &ContactParams,

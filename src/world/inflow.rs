@@ -151,10 +151,10 @@ impl OverlapIndex {
         for dz in -1..=1 {
             for dy in -1..=1 {
                 for dx in -1..=1 {
-                    if let Some(list) = self.spheres.get(&(k + IVec3::new(dx, dy, dz))) {
-                        if list.iter().any(|(q, rq)| q.distance_squared(p) < (r + rq) * (r + rq)) {
-                            return true;
-                        }
+                    if let Some(list) = self.spheres.get(&(k + IVec3::new(dx, dy, dz)))
+                        && list.iter().any(|(q, rq)| q.distance_squared(p) < (r + rq) * (r + rq))
+                    {
+                        return true;
                     }
                 }
             }

@@ -325,14 +325,14 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
                 }
                 Arrangement::Random => inflow::random_fill(kind, lo, hi, fill.count.unwrap_or(0), v, fill.seed),
             };
-            if let Some(asked) = fill.count {
-                if placed.len() < asked {
-                    warnings.push(format!(
-                        "particle set `{}`: the fill box holds only {} of the {asked} particles asked for",
-                        set.name,
-                        placed.len()
-                    ));
-                }
+            if let Some(asked) = fill.count
+                && placed.len() < asked
+            {
+                warnings.push(format!(
+                    "particle set `{}`: the fill box holds only {} of the {asked} particles asked for",
+                    set.name,
+                    placed.len()
+                ));
             }
             for p in placed {
                 initial.push(p, next_id, contact_slots as usize, WALL_SLOTS as usize);

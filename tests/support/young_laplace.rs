@@ -215,7 +215,7 @@ impl Solver {
         let mut g0 = self.partner_distance(&s).0;
         for n in 1..=max_steps {
             let next = rk4(&s, h, p);
-            if !(next[1] > 0.0) || next[2] <= -FRAC_PI_2 || !next.iter().all(|v| v.is_finite()) {
+            if !next.iter().all(|v| v.is_finite()) || next[1] <= 0.0 || next[2] <= -FRAC_PI_2 {
                 return Shot::Low;
             }
             if s[2] < 0.0 && next[2] >= 0.0 {
