@@ -92,6 +92,11 @@ impl<'a> ContactInputs<'a> {
             wall_cells: &world.walls.wall_cells,
         }
     }
+
+    /// The parameters of a contact between a particle of `material` and `prim`.
+    fn wall_params(&self, material: usize, prim: &WallPrimitive) -> &'a ContactParams {
+        &self.wall_table[material * self.params.num_wall_materials as usize + prim.material as usize]
+    }
 }
 
 /// What the contact pass writes for one particle.
@@ -299,13 +304,22 @@ fn prefetch<T>(first: *const T, count: usize) {
 /// Working memory of the contact pass, reused from particle to particle: each particle clears
 /// only the front it uses (fresh arrays per particle cost their memsets every time, a third of a
 /// free-fall step for the candidates alone).
+#[derive(Default)]
 pub struct ContactScratch {
-    wall_candidates: [WallCandidate; MAX_WALL_CANDIDATES],
-    /// The wall row as it was, before the pass overwrites it in place.
-    old_wall: [WallContactSlot; MAX_WALL_CANDIDATES],
+    walls: WallScratch,
     /// The particle-contact row as it was, when it is updated in place.
     old_contacts: Vec<ContactSlot>,
-    /// The wall candidates accepted after de-duplication, by index into `wall_candidates`.
+    /// Old particle-contact slots carried into the new row, one bit each (slots ≤ 1024,
+    /// `case::validate`).
+    carried: [u32; 32],
+}
+
+/// Working memory of the wall contacts (`select_wall_contacts`, `resolve_wall_contacts`).
+struct WallScratch {
+    candidates: [WallCandidate; MAX_WALL_CANDIDATES],
+    /// The wall row as it was, before the pass overwrites it in place.
+    old: [WallContactSlot; MAX_WALL_CANDIDATES],
+    /// The candidates accepted after de-duplication, by index into `candidates`.
     accepted: [usize; MAX_WALL_CANDIDATES],
     /// Per accepted candidate: the old wall slot whose history it continues (`usize::MAX`: none),
     /// whether it stays in the row, and whether it forms a bridge.
@@ -314,26 +328,269 @@ pub struct ContactScratch {
     forms: [bool; MAX_WALL_CANDIDATES],
     /// Per old wall slot: continued by some accepted candidate.
     taken: [bool; MAX_WALL_CANDIDATES],
-    /// Old particle-contact slots carried into the new row, one bit each (slots ≤ 1024,
-    /// `case::validate`).
-    carried: [u32; 32],
 }
 
-impl Default for ContactScratch {
+impl Default for WallScratch {
     fn default() -> Self {
         let none = WallCandidate { distance2: 0.0, feature: 0, primitive: 0, point: Vec3A::ZERO };
-        ContactScratch {
-            wall_candidates: [none; MAX_WALL_CANDIDATES],
-            old_wall: [WallContactSlot::default(); MAX_WALL_CANDIDATES],
-            old_contacts: Vec::new(),
+        WallScratch {
+            candidates: [none; MAX_WALL_CANDIDATES],
+            old: [WallContactSlot::default(); MAX_WALL_CANDIDATES],
             accepted: [0; MAX_WALL_CANDIDATES],
             history_of: [usize::MAX; MAX_WALL_CANDIDATES],
             keep: [false; MAX_WALL_CANDIDATES],
             forms: [false; MAX_WALL_CANDIDATES],
             taken: [false; MAX_WALL_CANDIDATES],
-            carried: [0; 32],
         }
     }
+}
+
+/// The particle's own state, as the contact laws read it.
+#[derive(Clone, Copy)]
+struct Body {
+    x: Vec3A,
+    v: Vec3A,
+    omega: Vec3A,
+    radius: f32,
+    mass: f32,
+    material: usize,
+}
+
+/// Wall contacts, first half: the primitives binned to the particle's cell (`walls::bin_walls`),
+/// within the sphere or a bridge's reach of it. The nearest MAX_WALL_CANDIDATES are kept, sorted
+/// nearest first, faces before edges before vertices, then by primitive: a total order, so
+/// neither the de-duplication nor the kept set depends on the order the cell lists them in.
+/// Leaves in `w` the old row (`old_row`, which the second half overwrites), the accepted
+/// candidates, the old slot each continues and whether it stays and forms a bridge; adds the
+/// liquid shares of the bridges it forms to `new_bridge_shares`; returns how many it accepted.
+/// Out of line, as is the second half: most particles of a bed have no wall near (in the dense
+/// settle 9 in 10) and call neither; the settle's pass executes as many instructions as with both
+/// inlined (callgrind: 1,270 a particle against 1,269).
+#[inline(never)]
+fn select_wall_contacts(
+    inp: &ContactInputs,
+    body: &Body,
+    wall_cell: &[u32],
+    old_row: &[WallContactSlot],
+    w: &mut WallScratch,
+    new_bridge_shares: &mut f32,
+    summary: &mut ContactSummary,
+) -> usize {
+    let (x, radius) = (body.x, body.radius);
+    let wall_slots = inp.params.wall_slots as usize;
+    let wall_held = old_row.len();
+    let WallScratch { candidates, old, accepted, history_of, keep, forms, taken } = w;
+    old[..wall_held].copy_from_slice(old_row);
+    let old_wall = &old[..wall_held];
+    let wall_table = |prim: &WallPrimitive| inp.wall_params(body.material, prim);
+    let mut n_accepted = 0usize;
+    let bridge_reach = old_wall
+        .iter()
+        .filter(|s| s.bridge_volume > 0.0)
+        .map(|s| rupture_distance(s.bridge_volume, wall_table(&inp.primitives[s.primitive as usize]).contact_angle))
+        .fold(0.0f32, f32::max);
+    let mut found = 0usize;
+    for &p in wall_cell {
+        if let Some((point, feature)) = touching_point(&inp.primitives[p as usize], x, radius + bridge_reach) {
+            let cand = WallCandidate { distance2: point.distance_squared(x), feature, primitive: p, point };
+            if found == MAX_WALL_CANDIDATES {
+                summary.wall_overflow += 1;
+                if !cand.precedes(&candidates[found - 1]) {
+                    continue;
+                }
+                found -= 1;
+            }
+            // Insertion into the sorted list.
+            let mut k = found;
+            while k > 0 && cand.precedes(&candidates[k - 1]) {
+                candidates[k] = candidates[k - 1];
+                k -= 1;
+            }
+            candidates[k] = cand;
+            found += 1;
+        }
+    }
+    // De-duplicate: a triangle contact whose point lies on an accepted triangle is the same contact.
+    for k in 0..found {
+        let cand = &candidates[k];
+        let duplicate = inp.primitives[cand.primitive as usize].kind == PRIMITIVE_TRIANGLE
+            && accepted[..n_accepted].iter().any(|&a| {
+                let other = &inp.primitives[candidates[a].primitive as usize];
+                other.kind == PRIMITIVE_TRIANGLE
+                    && is_duplicate_contact(
+                        cand.point,
+                        cand.feature,
+                        [other.a.into(), other.b.into(), other.c.into()],
+                        candidates[a].feature,
+                        radius,
+                    )
+            });
+        if duplicate {
+            continue;
+        }
+        if n_accepted == wall_slots {
+            summary.wall_overflow += 1;
+            continue;
+        }
+        accepted[n_accepted] = k;
+        n_accepted += 1;
+    }
+    // History: the same primitive, else a contact of the same wall that has just ended (a particle
+    // rolling from one triangle of a mesh to the next keeps its spring, its bridge and makes no new
+    // impact).
+    history_of[..n_accepted].fill(usize::MAX);
+    taken[..wall_held].fill(false);
+    for (a, &k) in accepted[..n_accepted].iter().enumerate() {
+        if let Some(n) = old_wall.iter().position(|s| s.primitive == candidates[k].primitive) {
+            history_of[a] = n;
+            taken[n] = true;
+        }
+    }
+    for (a, &k) in accepted[..n_accepted].iter().enumerate() {
+        if history_of[a] != usize::MAX {
+            continue;
+        }
+        let wall = inp.primitives[candidates[k].primitive as usize].wall;
+        let still_accepted =
+            |primitive: u32| accepted[..n_accepted].iter().any(|&b| candidates[b].primitive == primitive);
+        if let Some(n) = (0..old_wall.len()).find(|&n| {
+            let s = &old_wall[n];
+            !taken[n]
+                && s.primitive != EMPTY_SLOT
+                && inp.primitives[s.primitive as usize].wall == wall
+                && !still_accepted(s.primitive)
+        }) {
+            history_of[a] = n;
+            taken[n] = true;
+        }
+    }
+    // A candidate beyond the sphere stays only while its bridge holds; a new touching contact of
+    // a wet pair forms a bridge.
+    keep[..n_accepted].fill(false);
+    forms[..n_accepted].fill(false);
+    for (a, &k) in accepted[..n_accepted].iter().enumerate() {
+        let cand = &candidates[k];
+        let table = wall_table(&inp.primitives[cand.primitive as usize]);
+        let gap = cand.distance2.sqrt() - radius;
+        if gap < 0.0 {
+            keep[a] = true;
+            forms[a] = history_of[a] == usize::MAX && table.bridge_law != BRIDGE_NONE;
+            if forms[a] {
+                *new_bridge_shares += bridge_share(radius, 0.0);
+            }
+        } else if history_of[a] != usize::MAX {
+            let volume = old_wall[history_of[a]].bridge_volume;
+            keep[a] = volume > 0.0 && gap < rupture_distance(volume, table.contact_angle);
+        }
+        if !keep[a] && history_of[a] != usize::MAX {
+            taken[history_of[a]] = false;
+        }
+    }
+    n_accepted
+}
+
+/// Wall contacts, second half: resolves the contacts `select_wall_contacts` accepted and kept, in
+/// its order, giving the bridges it formed their share (`liquid_scale`) of the free `liquid`;
+/// writes them to the wall row `row` and returns how many it wrote.
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+fn resolve_wall_contacts(
+    inp: &ContactInputs,
+    body: &Body,
+    n_accepted: usize,
+    liquid_scale: f32,
+    w: &WallScratch,
+    row: &mut [WallContactSlot],
+    force: &mut Vec3A,
+    torque: &mut Vec3A,
+    liquid: &mut f32,
+    summary: &mut ContactSummary,
+) -> usize {
+    let Body { x, v, omega, radius, mass, material } = *body;
+    let dt = inp.params.dt;
+    let WallScratch { candidates, old: old_wall, accepted, history_of, keep, forms, .. } = w;
+    let mut kept = 0usize;
+    for (a, &k) in accepted[..n_accepted].iter().enumerate() {
+        if !keep[a] {
+            continue;
+        }
+        let cand = candidates[k];
+        let prim = &inp.primitives[cand.primitive as usize];
+        let table = inp.wall_params(material, prim);
+        let history = if history_of[a] == usize::MAX { WallContactSlot::default() } else { old_wall[history_of[a]] };
+        let delta = cand.point - x;
+        let distance = cand.distance2.sqrt();
+        let normal = delta / distance;
+        let gap = distance - radius;
+        let surface = wall_velocity(prim, cand.point);
+        let contact_velocity = v + (omega * radius).cross(normal) - surface;
+        let r_eff = wall_contact_radius(prim, radius);
+        let bridge_volume = if forms[a] { bridge_share(radius, 0.0) * liquid_scale } else { history.bridge_volume };
+        if forms[a] {
+            *liquid -= bridge_volume;
+        }
+        let touching = gap < 0.0;
+        let mut result = ContactResult::default();
+        if touching {
+            let overlap = -gap;
+            let rolling_inertia = || sphere_inertia(mass, radius) + mass * radius * radius;
+            result = resolve_contact(
+                table,
+                normal,
+                overlap,
+                contact_velocity,
+                omega - Vec3A::from(prim.angular_velocity),
+                radius,
+                mass,
+                r_eff,
+                rolling_inertia,
+                Vec3A::from(history.tangential_spring),
+                Vec3A::from(history.rolling_torque),
+                dt,
+                1.0,
+                &mut summary.wall_damping,
+                &mut summary.wall_sliding,
+                &mut summary.elastic_energy,
+            );
+            let ratio = overlap / radius;
+            if ratio > summary.max_overlap_ratio {
+                summary.max_overlap_ratio = ratio;
+                summary.max_overlap_partner = WALL_PARTNER | cand.primitive;
+            }
+        }
+        let total = result.force
+            + bridge_force(
+                table,
+                bridge_volume,
+                gap,
+                radius,
+                0.0,
+                r_eff,
+                normal,
+                contact_velocity.dot(normal),
+                dt,
+                1.0,
+                &mut summary.wall_damping,
+            );
+        *force += total;
+        *torque += result.torque;
+        // An impact: touching now, and not touching (or not in contact at all) before.
+        let was_touching = history_of[a] != usize::MAX && history.flags & WALL_TOUCHING != 0;
+        let flags = if touching { WALL_TOUCHING | if was_touching { 0 } else { WALL_NEW_CONTACT } } else { 0 };
+        summary.new_wall_contacts += u32::from(flags & WALL_NEW_CONTACT != 0);
+        row[kept] = WallContactSlot {
+            tangential_spring: result.tangential_spring.into(),
+            primitive: cand.primitive,
+            rolling_torque: result.rolling_torque.into(),
+            bridge_volume,
+            force: total.into(),
+            flags,
+            point: cand.point.into(),
+            feature: cand.feature,
+        };
+        kept += 1;
+    }
+    kept
 }
 
 /// The lengths of particle `i`'s history rows (particle contacts, wall contacts).
@@ -373,17 +630,7 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
     prefetch(out.contacts.as_ptr().wrapping_add(PREFETCH_AHEAD * slots), ahead_held + 1);
     let (held, wall_held) = row_lengths(inp, i, &out);
     prefetch(out.wall_contacts.as_ptr(), wall_held);
-    let ContactScratch {
-        wall_candidates: candidates,
-        old_wall,
-        old_contacts,
-        accepted,
-        history_of,
-        keep,
-        forms,
-        taken,
-        carried,
-    } = scratch;
+    let ContactScratch { walls, old_contacts, carried } = scratch;
     // Rows are packed from the front.
     let old = match inp.contacts {
         Some(rows) => &rows[i * slots..i * slots + held],
@@ -515,122 +762,16 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
         }
     }
 
-    // Wall contacts: the primitives binned to this cell (`walls::bin_walls`), within the sphere
-    // or a bridge's reach of it. The nearest MAX_WALL_CANDIDATES are kept, sorted nearest first,
-    // faces before edges before vertices, then by primitive: a total order, so neither the
-    // de-duplication nor the kept set depends on the order the cell lists them in.
+    // Wall contacts (`select_wall_contacts`), skipped where no primitive is binned to the cell and
+    // no wall contact is held.
     let wall_cell = inp.wall_cells.cell(inp.home_cells[i]);
-    old_wall[..wall_held].copy_from_slice(&out.wall_contacts[..wall_held]);
-    let old_wall = &old_wall[..wall_held];
-    let wall_table =
-        |prim: &WallPrimitive| &inp.wall_table[material * params.num_wall_materials as usize + prim.material as usize];
-    let mut n_accepted = 0usize;
-    // Most particles of a bed are far from every wall: nothing binned to their cell, no contact
-    // held (in the dense settle 9 in 10 particles, which skip 57 instructions of about 1,300).
-    if wall_held > 0 || !wall_cell.is_empty() {
-        let bridge_reach = old_wall
-            .iter()
-            .filter(|s| s.bridge_volume > 0.0)
-            .map(|s| rupture_distance(s.bridge_volume, wall_table(&inp.primitives[s.primitive as usize]).contact_angle))
-            .fold(0.0f32, f32::max);
-        let mut found = 0usize;
-        for &p in wall_cell {
-            if let Some((point, feature)) = touching_point(&inp.primitives[p as usize], x, radius + bridge_reach) {
-                let cand = WallCandidate { distance2: point.distance_squared(x), feature, primitive: p, point };
-                if found == MAX_WALL_CANDIDATES {
-                    summary.wall_overflow += 1;
-                    if !cand.precedes(&candidates[found - 1]) {
-                        continue;
-                    }
-                    found -= 1;
-                }
-                // Insertion into the sorted list.
-                let mut k = found;
-                while k > 0 && cand.precedes(&candidates[k - 1]) {
-                    candidates[k] = candidates[k - 1];
-                    k -= 1;
-                }
-                candidates[k] = cand;
-                found += 1;
-            }
-        }
-        // De-duplicate: a triangle contact whose point lies on an accepted triangle is the same contact.
-        for k in 0..found {
-            let cand = &candidates[k];
-            let duplicate = inp.primitives[cand.primitive as usize].kind == PRIMITIVE_TRIANGLE
-                && accepted[..n_accepted].iter().any(|&a| {
-                    let other = &inp.primitives[candidates[a].primitive as usize];
-                    other.kind == PRIMITIVE_TRIANGLE
-                        && is_duplicate_contact(
-                            cand.point,
-                            cand.feature,
-                            [other.a.into(), other.b.into(), other.c.into()],
-                            candidates[a].feature,
-                            radius,
-                        )
-                });
-            if duplicate {
-                continue;
-            }
-            if n_accepted == wall_slots {
-                summary.wall_overflow += 1;
-                continue;
-            }
-            accepted[n_accepted] = k;
-            n_accepted += 1;
-        }
-        // History: the same primitive, else a contact of the same wall that has just ended (a particle
-        // rolling from one triangle of a mesh to the next keeps its spring, its bridge and makes no new
-        // impact).
-        history_of[..n_accepted].fill(usize::MAX);
-        taken[..wall_held].fill(false);
-        for (a, &k) in accepted[..n_accepted].iter().enumerate() {
-            if let Some(n) = old_wall.iter().position(|s| s.primitive == candidates[k].primitive) {
-                history_of[a] = n;
-                taken[n] = true;
-            }
-        }
-        for (a, &k) in accepted[..n_accepted].iter().enumerate() {
-            if history_of[a] != usize::MAX {
-                continue;
-            }
-            let wall = inp.primitives[candidates[k].primitive as usize].wall;
-            let still_accepted =
-                |primitive: u32| accepted[..n_accepted].iter().any(|&b| candidates[b].primitive == primitive);
-            if let Some(n) = (0..old_wall.len()).find(|&n| {
-                let s = &old_wall[n];
-                !taken[n]
-                    && s.primitive != EMPTY_SLOT
-                    && inp.primitives[s.primitive as usize].wall == wall
-                    && !still_accepted(s.primitive)
-            }) {
-                history_of[a] = n;
-                taken[n] = true;
-            }
-        }
-        // A candidate beyond the sphere stays only while its bridge holds; a new touching contact of
-        // a wet pair forms a bridge.
-        keep[..n_accepted].fill(false);
-        forms[..n_accepted].fill(false);
-        for (a, &k) in accepted[..n_accepted].iter().enumerate() {
-            let cand = &candidates[k];
-            let table = wall_table(&inp.primitives[cand.primitive as usize]);
-            let gap = cand.distance2.sqrt() - radius;
-            if gap < 0.0 {
-                keep[a] = true;
-                forms[a] = history_of[a] == usize::MAX && table.bridge_law != BRIDGE_NONE;
-                if forms[a] {
-                    new_bridge_shares += bridge_share(radius, 0.0);
-                }
-            } else if history_of[a] != usize::MAX {
-                let volume = old_wall[history_of[a]].bridge_volume;
-                keep[a] = volume > 0.0 && gap < rupture_distance(volume, table.contact_angle);
-            }
-            if !keep[a] && history_of[a] != usize::MAX {
-                taken[history_of[a]] = false;
-            }
-        }
-    }
+    let body = Body { x, v, omega, radius, mass, material };
+    let n_accepted = if wall_held > 0 || !wall_cell.is_empty() {
+        let old_row = &out.wall_contacts[..wall_held];
+        select_wall_contacts(inp, &body, wall_cell, old_row, walls, &mut new_bridge_shares, &mut summary)
+    } else {
+        0
+    };
     // Every bridge formed this step takes its share of the free liquid, scaled down together when
     // they would take more than there is.
     let free_liquid = inp.angular_velocity[i].w;
@@ -642,95 +783,31 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
             liquid -= slot.liquid_given;
         }
     }
-    let mut kept = 0usize;
-    for (a, &k) in accepted[..n_accepted].iter().enumerate() {
-        if !keep[a] {
-            continue;
-        }
-        let cand = candidates[k];
-        let prim = &inp.primitives[cand.primitive as usize];
-        let table = wall_table(prim);
-        let history = if history_of[a] == usize::MAX { WallContactSlot::default() } else { old_wall[history_of[a]] };
-        let delta = cand.point - x;
-        let distance = cand.distance2.sqrt();
-        let normal = delta / distance;
-        let gap = distance - radius;
-        let surface = wall_velocity(prim, cand.point);
-        let contact_velocity = v + (omega * radius).cross(normal) - surface;
-        let r_eff = wall_contact_radius(prim, radius);
-        let bridge_volume = if forms[a] { bridge_share(radius, 0.0) * liquid_scale } else { history.bridge_volume };
-        if forms[a] {
-            liquid -= bridge_volume;
-        }
-        let touching = gap < 0.0;
-        let mut result = ContactResult::default();
-        if touching {
-            let overlap = -gap;
-            let rolling_inertia = || sphere_inertia(mass, radius) + mass * radius * radius;
-            result = resolve_contact(
-                table,
-                normal,
-                overlap,
-                contact_velocity,
-                omega - Vec3A::from(prim.angular_velocity),
-                radius,
-                mass,
-                r_eff,
-                rolling_inertia,
-                Vec3A::from(history.tangential_spring),
-                Vec3A::from(history.rolling_torque),
-                dt,
-                1.0,
-                &mut summary.wall_damping,
-                &mut summary.wall_sliding,
-                &mut summary.elastic_energy,
-            );
-            let ratio = overlap / radius;
-            if ratio > summary.max_overlap_ratio {
-                summary.max_overlap_ratio = ratio;
-                summary.max_overlap_partner = WALL_PARTNER | cand.primitive;
-            }
-        }
-        let total = result.force
-            + bridge_force(
-                table,
-                bridge_volume,
-                gap,
-                radius,
-                0.0,
-                r_eff,
-                normal,
-                contact_velocity.dot(normal),
-                dt,
-                1.0,
-                &mut summary.wall_damping,
-            );
-        force += total;
-        torque += result.torque;
-        // An impact: touching now, and not touching (or not in contact at all) before.
-        let was_touching = history_of[a] != usize::MAX && history.flags & WALL_TOUCHING != 0;
-        let flags = if touching { WALL_TOUCHING | if was_touching { 0 } else { WALL_NEW_CONTACT } } else { 0 };
-        summary.new_wall_contacts += u32::from(flags & WALL_NEW_CONTACT != 0);
-        out.wall_contacts[kept] = WallContactSlot {
-            tangential_spring: result.tangential_spring.into(),
-            primitive: cand.primitive,
-            rolling_torque: result.rolling_torque.into(),
-            bridge_volume,
-            force: total.into(),
-            flags,
-            point: cand.point.into(),
-            feature: cand.feature,
-        };
-        kept += 1;
-    }
+    let kept = if n_accepted > 0 {
+        let row = &mut *out.wall_contacts;
+        resolve_wall_contacts(
+            inp,
+            &body,
+            n_accepted,
+            liquid_scale,
+            walls,
+            row,
+            &mut force,
+            &mut torque,
+            &mut liquid,
+            &mut summary,
+        )
+    } else {
+        0
+    };
     // Bridges that ruptured (or whose partner is gone) give their liquid back.
     for (n, s) in old.iter().enumerate() {
         if s.liquid_given > 0.0 && carried[n / 32] & (1 << (n % 32)) == 0 {
             liquid += s.liquid_given;
         }
     }
-    for (n, s) in old_wall.iter().enumerate() {
-        if s.bridge_volume > 0.0 && !taken[n] {
+    for (n, s) in walls.old[..wall_held].iter().enumerate() {
+        if s.bridge_volume > 0.0 && !walls.taken[n] {
             liquid += s.bridge_volume;
         }
     }
