@@ -189,14 +189,18 @@ fn gpu_row(ctx: GpuContext, world: &Arc<World>, steps: u64) -> Result<Row> {
     })
 }
 
-/// LIGGGHTS' input for the settle at `size` and `steps` steps: the case's input, for a scaled
-/// settle with the box's side (domain, walls x2 and y2, fill region) set.
-fn liggghts_input(size: BenchSize, steps: u64) -> Result<String> {
+/// LIGGGHTS' input for the settle at `size`, `steps` steps on `ranks` MPI ranks: the case's
+/// input; for a scaled settle with the box's side (domain, walls x2 and y2, fill region) set; on
+/// several ranks with the domain split along x (`processors N 1 1`). LIGGGHTS' own choice for
+/// the cubic box splits it along z, where the bed fills only the lowest 0.11 m: on 2 ranks one
+/// held 46,575 of the 50,625 spheres, and 3,000 steps took 7.19 s against 7.11 s on one rank;
+/// split along x, as a LIGGGHTS user would split a bed, they took 4.39 s.
+fn liggghts_input(size: BenchSize, steps: u64, ranks: usize) -> Result<String> {
     let side = size.side();
     let mut text = LIGGGHTS_INPUT.to_string();
     // The fill region ends half a pitch past the last lattice point, so rounding cannot drop a row.
     let fill_end = side - MARGIN + 0.5 * PITCH;
-    let replacements = if size == BenchSize::Settle {
+    let mut replacements = if size == BenchSize::Settle {
         Vec::new()
     } else {
         vec![
@@ -212,6 +216,9 @@ fn liggghts_input(size: BenchSize, steps: u64) -> Result<String> {
             ),
         ]
     };
+    if ranks > 1 {
+        replacements.push(("newton        off", format!("newton        off\nprocessors    {ranks} 1 1")));
+    }
     for (from, to) in replacements {
         if !text.contains(from) {
             bail!("cases/bench-settle/liggghts_settle.in no longer contains `{from}`");
@@ -230,7 +237,7 @@ fn liggghts_row(size: BenchSize, steps: u64, ranks: usize) -> Result<Row> {
     let dir = std::env::temp_dir().join(format!("granflow-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let input = dir.join("settle.in");
-    std::fs::write(&input, liggghts_input(size, steps)?)?;
+    std::fs::write(&input, liggghts_input(size, steps, ranks)?)?;
     let mut cmd = if ranks == 1 {
         Command::new("liggghts")
     } else {
@@ -395,9 +402,16 @@ mod tests {
         assert_eq!(bench_world(BenchSize::Scaled(10_000)).unwrap().initial.len(), 10_000);
         assert_eq!(case_text(BenchSize::Settle).unwrap(), CASE);
         // LIGGGHTS' input for the case itself is the case's input, but for the run length.
-        let same = liggghts_input(BenchSize::Settle, 30_000).unwrap();
+        let same = liggghts_input(BenchSize::Settle, 30_000, 1).unwrap();
         assert_eq!(same.lines().collect::<Vec<_>>(), LIGGGHTS_INPUT.lines().collect::<Vec<_>>());
-        let wide = liggghts_input(BenchSize::Scaled(10_000), 500).unwrap();
+        // On two ranks, one line more: the split along x, before the box is created.
+        let split = liggghts_input(BenchSize::Settle, 30_000, 2).unwrap();
+        let mut expected: Vec<&str> = LIGGGHTS_INPUT.lines().collect();
+        let newton = expected.iter().position(|l| l.starts_with("newton")).unwrap();
+        expected.insert(newton + 1, "processors    2 1 1");
+        assert!(newton < expected.iter().position(|l| l.starts_with("create_box")).unwrap());
+        assert_eq!(split.lines().collect::<Vec<_>>(), expected);
+        let wide = liggghts_input(BenchSize::Scaled(10_000), 500, 1).unwrap();
         assert!(wide.contains("region        domain block 0 0.09 0 0.09 0 0.2") && wide.contains("run 500"), "{wide}");
     }
 }
