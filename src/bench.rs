@@ -75,6 +75,8 @@ pub struct BenchOptions {
     /// Run the GPU stepper too, when an adapter exists.
     pub gpu: bool,
     pub sizes: Vec<BenchSize>,
+    /// Rounds of every row, alternating the codes; each row reports its fastest round.
+    pub repeat: usize,
 }
 
 struct Row {
@@ -270,6 +272,36 @@ fn liggghts_row(size: BenchSize, steps: u64, ranks: usize) -> Result<Row> {
     })
 }
 
+/// Each row's fastest round, in the order of the first round, its detail noting the slowest
+/// when there were several (this machine's cores are shared: rounds of the same row have differed
+/// by up to half).
+fn fastest_rounds(rounds: Vec<Vec<Row>>) -> Vec<Row> {
+    let count = rounds.len();
+    let mut best: Vec<(Row, f64)> = Vec::new();
+    for row in rounds.into_iter().flatten() {
+        match best.iter_mut().find(|(b, _)| b.code == row.code && b.workers == row.workers) {
+            Some((b, slowest)) => {
+                *slowest = slowest.max(row.seconds);
+                if row.seconds < b.seconds {
+                    *b = row;
+                }
+            }
+            None => {
+                let seconds = row.seconds;
+                best.push((row, seconds));
+            }
+        }
+    }
+    best.into_iter()
+        .map(|(mut row, slowest)| {
+            if count > 1 {
+                row.detail = format!("{}; fastest of {count} rounds, slowest {slowest:.2} s", row.detail);
+            }
+            row
+        })
+        .collect()
+}
+
 fn print_rows(rows: &[Row]) {
     println!(
         "{:<14} {:>8} {:>16} {:>12} {:>10} {:>9}  detail",
@@ -309,6 +341,9 @@ pub fn run(opts: &BenchOptions) -> Result<()> {
     if opts.sizes.is_empty() {
         bail!("--sizes needs at least one size");
     }
+    if opts.repeat == 0 {
+        bail!("--repeat must be at least 1");
+    }
     let adapter = if opts.gpu {
         match GpuContext::new() {
             Ok(Some(ctx)) => {
@@ -345,25 +380,30 @@ pub fn run(opts: &BenchOptions) -> Result<()> {
                 opts.steps
             ),
         }
-        let mut rows = Vec::new();
-        for &t in &opts.threads {
-            rows.push(granflow_row(&world, opts.steps, t)?);
-            if opts.liggghts {
-                match liggghts_row(size, opts.steps, t) {
-                    Ok(r) => rows.push(r),
-                    Err(e) => eprintln!("LIGGGHTS on {t} rank(s) not measured: {e:#}"),
+        let mut rounds = Vec::new();
+        for _ in 0..opts.repeat {
+            let mut rows = Vec::new();
+            for &t in &opts.threads {
+                rows.push(granflow_row(&world, opts.steps, t)?);
+                if opts.liggghts {
+                    match liggghts_row(size, opts.steps, t) {
+                        Ok(r) => rows.push(r),
+                        Err(e) => eprintln!("LIGGGHTS on {t} rank(s) not measured: {e:#}"),
+                    }
                 }
             }
-        }
-        if adapter {
-            match GpuContext::new() {
-                Ok(Some(ctx)) => match gpu_row(ctx, &world, opts.steps) {
-                    Ok(r) => rows.push(r),
-                    Err(e) => eprintln!("GPU on {n} spheres not measured: {e:#}"),
-                },
-                _ => eprintln!("GPU on {n} spheres not measured: the adapter did not open again"),
+            if adapter {
+                match GpuContext::new() {
+                    Ok(Some(ctx)) => match gpu_row(ctx, &world, opts.steps) {
+                        Ok(r) => rows.push(r),
+                        Err(e) => eprintln!("GPU on {n} spheres not measured: {e:#}"),
+                    },
+                    _ => eprintln!("GPU on {n} spheres not measured: the adapter did not open again"),
+                }
             }
+            rounds.push(rows);
         }
+        let rows = fastest_rounds(rounds);
         print_rows(&rows);
         let best = |prefix: &str| {
             rows.iter()
@@ -413,5 +453,29 @@ mod tests {
         assert_eq!(split.lines().collect::<Vec<_>>(), expected);
         let wide = liggghts_input(BenchSize::Scaled(10_000), 500, 1).unwrap();
         assert!(wide.contains("region        domain block 0 0.09 0 0.09 0 0.2") && wide.contains("run 500"), "{wide}");
+    }
+
+    #[test]
+    fn each_row_reports_its_fastest_round() {
+        let row = |code: &str, workers: usize, seconds: f64| Row {
+            code: code.into(),
+            workers: workers.to_string(),
+            worker_count: workers,
+            particle_steps_per_second: 1e6 / seconds,
+            seconds,
+            detail: format!("{seconds}"),
+        };
+        let rounds = vec![
+            vec![row("granflow cpu", 1, 3.0), row("LIGGGHTS 3.8", 1, 2.0), row("granflow cpu", 2, 1.5)],
+            vec![row("granflow cpu", 1, 2.5), row("LIGGGHTS 3.8", 1, 4.0), row("granflow cpu", 2, 1.75)],
+        ];
+        let best = fastest_rounds(rounds);
+        let got: Vec<(&str, &str, f64)> = best.iter().map(|r| (&r.code[..], &r.workers[..], r.seconds)).collect();
+        assert_eq!(got, [("granflow cpu", "1", 2.5), ("LIGGGHTS 3.8", "1", 2.0), ("granflow cpu", "2", 1.5)]);
+        assert_eq!(best[0].detail, "2.5; fastest of 2 rounds, slowest 3.00 s");
+        assert_eq!(best[1].detail, "2; fastest of 2 rounds, slowest 4.00 s");
+        // One round: the rows as they were.
+        let once = fastest_rounds(vec![vec![row("granflow cpu", 1, 3.0)]]);
+        assert_eq!((once[0].seconds, &once[0].detail[..]), (3.0, "3"));
     }
 }

@@ -62,6 +62,9 @@ enum Command {
         /// the settle scaled to about N spheres (25 deep, a wider box), e.g. `settle,1e4,1e5,1e6`.
         #[arg(long, value_delimiter = ',', default_value = "settle")]
         sizes: Vec<granflow::bench::BenchSize>,
+        /// Rounds of every row, the codes alternating; each row reports its fastest round.
+        #[arg(long, default_value_t = 1)]
+        repeat: usize,
     },
 }
 
@@ -183,13 +186,14 @@ fn main() -> ExitCode {
             info();
             Ok(())
         }
-        Command::Bench { steps, threads, no_liggghts, no_gpu, sizes } => {
+        Command::Bench { steps, threads, no_liggghts, no_gpu, sizes, repeat } => {
             granflow::bench::run(&granflow::bench::BenchOptions {
                 steps,
                 threads,
                 liggghts: !no_liggghts,
                 gpu: !no_gpu,
                 sizes,
+                repeat,
             })
         }
     };
