@@ -196,7 +196,7 @@ fn gpu_row(ctx: GpuContext, world: &Arc<World>, steps: u64) -> Result<Row> {
 /// several ranks with the domain split along x (`processors N 1 1`). LIGGGHTS' own choice for
 /// the cubic box splits it along z, where the bed fills only the lowest 0.11 m: on 2 ranks one
 /// held 46,575 of the 50,625 spheres, and 3,000 steps took 7.19 s against 7.11 s on one rank;
-/// split along x, as a LIGGGHTS user would split a bed, they took 4.39 s.
+/// split along x, 4.39 s.
 fn liggghts_input(size: BenchSize, steps: u64, ranks: usize) -> Result<String> {
     let side = size.side();
     let mut text = LIGGGHTS_INPUT.to_string();
@@ -272,28 +272,29 @@ fn liggghts_row(size: BenchSize, steps: u64, ranks: usize) -> Result<Row> {
     })
 }
 
-/// Each row's fastest round, in the order of the first round, its detail noting the slowest
-/// when there were several (this machine's cores are shared: rounds of the same row have differed
-/// by up to half).
+/// Each row's fastest round, in the order the rows first appear, its detail noting how many
+/// rounds measured it and the slowest when there were several (this machine's cores are shared:
+/// rounds of the same row have differed by up to half).
 fn fastest_rounds(rounds: Vec<Vec<Row>>) -> Vec<Row> {
-    let count = rounds.len();
-    let mut best: Vec<(Row, f64)> = Vec::new();
+    // Per row: the fastest round, the slowest time, the rounds that measured it.
+    let mut best: Vec<(Row, f64, usize)> = Vec::new();
     for row in rounds.into_iter().flatten() {
-        match best.iter_mut().find(|(b, _)| b.code == row.code && b.workers == row.workers) {
-            Some((b, slowest)) => {
+        match best.iter_mut().find(|(b, ..)| b.code == row.code && b.workers == row.workers) {
+            Some((b, slowest, count)) => {
                 *slowest = slowest.max(row.seconds);
+                *count += 1;
                 if row.seconds < b.seconds {
                     *b = row;
                 }
             }
             None => {
                 let seconds = row.seconds;
-                best.push((row, seconds));
+                best.push((row, seconds, 1));
             }
         }
     }
     best.into_iter()
-        .map(|(mut row, slowest)| {
+        .map(|(mut row, slowest, count)| {
             if count > 1 {
                 row.detail = format!("{}; fastest of {count} rounds, slowest {slowest:.2} s", row.detail);
             }
@@ -465,15 +466,25 @@ mod tests {
             seconds,
             detail: format!("{seconds}"),
         };
+        // LIGGGHTS on 2 ranks failed in the first round and ran in the second and third.
         let rounds = vec![
             vec![row("granflow cpu", 1, 3.0), row("LIGGGHTS 3.8", 1, 2.0), row("granflow cpu", 2, 1.5)],
-            vec![row("granflow cpu", 1, 2.5), row("LIGGGHTS 3.8", 1, 4.0), row("granflow cpu", 2, 1.75)],
+            vec![row("granflow cpu", 1, 2.5), row("LIGGGHTS 3.8", 1, 4.0), row("LIGGGHTS 3.8", 2, 1.25)],
+            vec![row("granflow cpu", 1, 2.75), row("LIGGGHTS 3.8", 2, 1.0)],
         ];
         let best = fastest_rounds(rounds);
         let got: Vec<(&str, &str, f64)> = best.iter().map(|r| (&r.code[..], &r.workers[..], r.seconds)).collect();
-        assert_eq!(got, [("granflow cpu", "1", 2.5), ("LIGGGHTS 3.8", "1", 2.0), ("granflow cpu", "2", 1.5)]);
-        assert_eq!(best[0].detail, "2.5; fastest of 2 rounds, slowest 3.00 s");
+        let expected = [
+            ("granflow cpu", "1", 2.5),
+            ("LIGGGHTS 3.8", "1", 2.0),
+            ("granflow cpu", "2", 1.5),
+            ("LIGGGHTS 3.8", "2", 1.0),
+        ];
+        assert_eq!(got, expected);
+        assert_eq!(best[0].detail, "2.5; fastest of 3 rounds, slowest 3.00 s");
         assert_eq!(best[1].detail, "2; fastest of 2 rounds, slowest 4.00 s");
+        assert_eq!(best[2].detail, "1.5", "measured once: its detail as it was");
+        assert_eq!(best[3].detail, "1; fastest of 2 rounds, slowest 1.25 s");
         // One round: the rows as they were.
         let once = fastest_rounds(vec![vec![row("granflow cpu", 1, 3.0)]]);
         assert_eq!((once[0].seconds, &once[0].detail[..]), (3.0, "3"));
