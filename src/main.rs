@@ -129,6 +129,24 @@ fn check(case: &Path) -> Result<()> {
             }
         );
     }
+    // The contact duration of the linear model does not depend on the speed; Hertz's does, and
+    // 1 m/s is LIGGGHTS' and EDEM's usual characteristic velocity.
+    for kind in &world.kinds {
+        use granflow::physics::restitution::{NormalModel, impact_profile};
+        let n = world.material_names.len();
+        let p = &world.contacts.particle[kind.material as usize * n + kind.material as usize];
+        let r = 0.5 * kind.size.min_diameter();
+        let m = kind.density * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+        let model = if p.model == granflow::layout::MODEL_HERTZ { NormalModel::Hertz } else { NormalModel::Linear };
+        let impact = impact_profile(model, p.damping_ratio as f64, 0.5 * m, p.normal_stiffness as f64, 0.5 * r, 1.0);
+        println!(
+            "contact `{}`: two of the smallest spheres meeting at 1 m/s touch for {:.4e} s ({:.1} steps), peak overlap {:.2} % of the radius",
+            kind.name,
+            impact.contact_time,
+            impact.contact_time / t.dt,
+            100.0 * impact.max_overlap / r
+        );
+    }
     for w in &world.warnings {
         println!("warning: {w}");
     }

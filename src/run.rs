@@ -8,7 +8,7 @@ use crate::output::checkpoint::{self, Progress};
 use crate::output::csv::TimeSeriesCsv;
 use crate::output::vtk::{PointCloud, PvdSeries, write_mesh_vtp, write_points_vtp};
 use crate::record::{Fanout, Recorder, Totals};
-use crate::stepper::{SimState, Stepper};
+use crate::stepper::{Outflow, SimState, Stepper};
 use crate::world::World;
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
@@ -55,8 +55,7 @@ pub struct RunSummary {
     pub time: f64,
     pub particles: usize,
     pub inserted: u64,
-    pub outflow_count: u64,
-    pub outflow_mass: f64,
+    pub outflow: Outflow,
     pub wall_seconds: f64,
     pub particle_steps_per_second: f64,
     pub totals: Totals,
@@ -124,20 +123,25 @@ pub fn choose_stepper(world: Arc<World>, state: SimState, opts: &RunOptions) -> 
 }
 
 fn time_series_header(world: &World) -> Vec<String> {
-    let mut h: Vec<String> = [
-        "time_s",
-        "particles_present",
-        "particles_inserted",
-        "particles_out",
-        "mass_out_kg",
-        "kinetic_energy_J",
-        "elastic_energy_J",
-        "dissipated_J",
-        "wall_impacts",
-        "max_overlap_per_radius",
-    ]
-    .map(String::from)
-    .to_vec();
+    let mut h: Vec<String> = ["time_s", "particles_present", "particles_inserted", "particles_out", "mass_out_kg"]
+        .map(String::from)
+        .to_vec();
+    for face in Outflow::FACES {
+        h.push(format!("particles_out_{face}"));
+        h.push(format!("mass_out_{face}_kg"));
+    }
+    h.extend(
+        [
+            "kinetic_energy_J",
+            "elastic_energy_J",
+            "dissipated_J",
+            "wall_impacts",
+            "max_overlap_per_radius",
+            "contacts_without_slot",
+            "wall_contacts_without_slot",
+        ]
+        .map(String::from),
+    );
     for w in &world.case.walls {
         for axis in ["x", "y", "z"] {
             h.push(format!("force_{}_{axis}_N", sanitize(&w.name)));
@@ -225,14 +229,25 @@ pub fn resume(out_dir: &Path, opts: &RunOptions) -> Result<RunSummary> {
     let world = crate::world::build(case, &record.case_dir, &file)?;
     let (state, progress) = checkpoint::read(&out_dir.join(CHECKPOINT), world.contact_slots(), world.wall_slots())?;
     // Keep the time-series rows up to the checkpoint; later ones are recomputed.
-    let rows = read_rows_until(&out_dir.join("timeseries.csv"), state.time)?;
+    let rows = read_rows_until(&out_dir.join("timeseries.csv"), &time_series_header(&world), state.time)?;
     drive(Arc::new(world), state, progress, out_dir, opts, rows)
 }
 
-fn read_rows_until(path: &Path, time: f64) -> Result<Vec<Vec<f64>>> {
+/// The rows of the time series at `path` up to `time`; an error if its columns are not `header`
+/// (written by a granflow whose columns differ, its rows would land under the wrong names).
+fn read_rows_until(path: &Path, header: &[String], time: f64) -> Result<Vec<Vec<f64>>> {
     let Ok(text) = std::fs::read_to_string(path) else {
         return Ok(Vec::new());
     };
+    let expected = header.join(",");
+    let found = text.lines().next().unwrap_or_default();
+    if found != expected {
+        bail!(
+            "{}: its columns are not those this granflow writes (another version wrote it?); resume with the \
+             version that started the run, or start the case again into a new directory\n  found:    {found}\n  expected: {expected}",
+            path.display()
+        );
+    }
     let mut rows = Vec::new();
     for line in text.lines().skip(1) {
         let row: Vec<f64> = line.split(',').map(|v| v.parse().unwrap_or(f64::NAN)).collect();
@@ -295,6 +310,8 @@ fn drive(
     let mut particle_steps = 0u64;
     let mut totals = progress.totals.clone();
     let mut next_checkpoint = stepper.state().time + world.timing.checkpoint_interval;
+    // Slot overflows already reported (on resume: those of the run before).
+    let mut reported_overflow = stepper.state().overflow;
     let output = |stepper: &mut dyn Stepper,
                   totals: &Totals,
                   progress: &mut Progress,
@@ -309,12 +326,19 @@ fn drive(
             s.inserted_count as f64,
             s.outflow.total_count() as f64,
             s.outflow.total_mass(),
+        ];
+        for face in 0..6 {
+            row.extend([s.outflow.count[face] as f64, s.outflow.mass[face]]);
+        }
+        row.extend([
             s.particles.kinetic_energy(),
             s.elastic_energy,
             totals.dissipated(),
             totals.impacts as f64,
             s.max_overlap_ratio as f64,
-        ];
+            s.overflow.contact as f64,
+            s.overflow.wall as f64,
+        ]);
         for f in forces {
             row.extend([f.x as f64, f.y as f64, f.z as f64]);
         }
@@ -353,6 +377,13 @@ fn drive(
         let time = stepper.clock().time;
         if time >= next_output(&progress) {
             output(stepper.as_mut(), &mut totals, &mut progress, &mut series, &mut pvd)?;
+            let overflow = stepper.state().overflow;
+            if overflow != reported_overflow {
+                let (contact, wall) =
+                    (overflow.contact - reported_overflow.contact, overflow.wall - reported_overflow.wall);
+                bar.suspend(|| log.warn(&format!("t = {time:.4} s: {}", slot_overflow_text(&world, contact, wall))));
+                reported_overflow = overflow;
+            }
             log.flush()?;
             // The read-back for the output may have found the run broken: stop before a checkpoint.
             if let Some(blowup) = stepper.take_stop() {
@@ -398,17 +429,13 @@ fn drive(
         time: s.time,
         particles: s.particles.len(),
         inserted: s.inserted_count,
-        outflow_count: s.outflow.total_count(),
-        outflow_mass: s.outflow.total_mass(),
+        outflow: s.outflow.clone(),
         wall_seconds,
         particle_steps_per_second: particle_steps as f64 / wall_seconds.max(1e-9),
         totals,
     };
     if s.overflow.contact + s.overflow.wall > 0 {
-        log.warn(&format!(
-            "{} particle and {} wall contacts found no history slot (their tangential history, and any liquid bridge, was lost); raise numerics.contact_slots",
-            s.overflow.contact, s.overflow.wall
-        ));
+        log.warn(&format!("over the run: {}", slot_overflow_text(&world, s.overflow.contact, s.overflow.wall)));
     }
     for w in stepper.take_warnings() {
         log.warn(&w);
@@ -419,6 +446,24 @@ fn drive(
     log.line(&summary_text(&summary));
     log.flush()?;
     Ok(summary)
+}
+
+/// What `contact` particle and `wall` wall contacts without a history slot mean, and what to do.
+fn slot_overflow_text(world: &World, contact: u64, wall: u64) -> String {
+    let mut advice = Vec::new();
+    if contact > 0 {
+        advice.push(format!("raise numerics.contact_slots (now {})", world.contact_slots()));
+    }
+    if wall > 0 {
+        advice.push(format!(
+            "a particle touched more than {} wall primitives at once (after merging the contacts on one surface): coarsen the mesh where it did",
+            world.wall_slots()
+        ));
+    }
+    format!(
+        "{contact} particle-contact and {wall} wall-contact steps found no free history slot (their tangential springs and liquid bridges were dropped); {}",
+        advice.join("; ")
+    )
 }
 
 /// Logs why a run stopped and makes the error it ends with.
@@ -441,7 +486,7 @@ fn stopped(log: &mut Log, out_dir: &Path, blowup: &crate::stepper::Blowup) -> an
 pub fn summary_text(s: &RunSummary) -> String {
     format!(
         "done: {} steps to t = {:.4} s on {} in {:.1} s ({:.3e} particle-steps/s); {} particles present, {} inserted, \
-         {} left the domain ({:.3} kg); {} wall impacts; {:.4e} J dissipated",
+         {} left the domain ({:.3e} kg; by face: {}); {} wall impacts; {:.4e} J dissipated",
         s.steps,
         s.time,
         s.backend,
@@ -449,8 +494,9 @@ pub fn summary_text(s: &RunSummary) -> String {
         s.particle_steps_per_second,
         s.particles,
         s.inserted,
-        s.outflow_count,
-        s.outflow_mass,
+        s.outflow.total_count(),
+        s.outflow.total_mass(),
+        s.outflow.by_face(),
         s.totals.impacts,
         s.totals.dissipated()
     )

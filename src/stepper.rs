@@ -17,6 +17,18 @@ pub struct Outflow {
 }
 
 impl Outflow {
+    /// The faces' names, in the order of `count` and `mass` (the time series' column names).
+    pub const FACES: [&str; 6] = ["xmin", "xmax", "ymin", "ymax", "zmin", "zmax"];
+
+    /// The faces something left through: `zmin 38 (1.800e0 kg), xmin 2 (1.140e-1 kg)`; `none`.
+    pub fn by_face(&self) -> String {
+        let faces: Vec<String> = (0..6)
+            .filter(|&f| self.count[f] > 0)
+            .map(|f| format!("{} {} ({:.3e} kg)", Outflow::FACES[f], self.count[f], self.mass[f]))
+            .collect();
+        if faces.is_empty() { "none".into() } else { faces.join(", ") }
+    }
+
     pub fn total_count(&self) -> u64 {
         self.count.iter().sum()
     }
@@ -58,12 +70,13 @@ pub struct SimState {
 }
 
 impl SimState {
-    /// Removes particles whose centre left the domain, counting them by exit face.
+    /// Removes particles whose centre left the domain, counting them by exit face. A centre that
+    /// is not finite has not left through a face: it stays for `check_blowup` to diagnose.
     pub fn remove_outflow(&mut self, world: &World) {
         let lo = Vec3::from(world.params.domain_min);
         let hi = Vec3::from(world.params.domain_max);
         let p = &self.particles;
-        let inside = |x: &Vec4| inside_domain(world, *x);
+        let inside = |x: &Vec4| inside_domain(world, *x) || !x.truncate().is_finite();
         if p.position.par_iter().with_min_len(4096).all(inside) {
             return;
         }
@@ -249,33 +262,56 @@ pub fn check_blowup(
 ) -> Result<(), Blowup> {
     let p = &state.particles;
     let dt = world.params.dt;
+    // A contact partner as the summaries name it: a particle id, or WALL_PARTNER | primitive.
+    let partner_name = |partner: u32| {
+        if partner & WALL_PARTNER != 0 {
+            let prim = &world.walls.primitives[(partner & !WALL_PARTNER) as usize];
+            format!("wall `{}` (primitive {})", world.case.walls[prim.wall as usize].name, partner & !WALL_PARTNER)
+        } else {
+            format!("particle {partner}")
+        }
+    };
     if let Some(i) = totals.non_finite {
+        let x = p.position[i].truncate();
+        let place = if x.is_finite() {
+            format!("at ({:.4}, {:.4}, {:.4}) m", x.x, x.y, x.z)
+        } else {
+            "(its position non-finite too)".to_string()
+        };
+        let s = &summaries[i];
+        let contacts = if s.max_overlap_ratio > 0.0 {
+            format!(
+                "its deepest contact this step: {} at {:.1} % of its radius",
+                partner_name(s.max_overlap_partner),
+                100.0 * s.max_overlap_ratio
+            )
+        } else if s.contacts_held + s.wall_contacts_held > 0 {
+            format!("it held {} contacts, none overlapping", s.contacts_held + s.wall_contacts_held)
+        } else {
+            "it touched nothing".to_string()
+        };
+        // Below 1/50 of the critical time (the `auto` default) a step resolves every contact;
+        // a run already there gets half its step.
+        let critical = world.timing.critical_time;
+        let suggested = (critical / 50.0).min(0.5 * dt as f64);
         return Err(Blowup {
             kind: StopKind::BlewUp,
             time: state.time,
             step: state.step,
-            what: format!("particle {} has a non-finite position or velocity", p.id[i]),
+            what: format!("particle {} {place} has a non-finite position or velocity; {contacts}", p.id[i]),
             advice: format!(
-                "Halve the time step (dt = {dt:.3e} s; try {:.3e} s) and check the stiffness and masses.",
-                dt * 0.5
+                "dt = {dt:.3e} s is 1/{:.1} of the critical time {critical:.3e} s (`granflow check` gives its \
+                 source); try dt = {suggested:.3e} s, and check the stiffness and masses.",
+                critical / dt as f64,
             ),
             particle_id: p.id[i],
-            position: p.position[i].truncate(),
+            position: x,
         });
     }
     if totals.max_overlap_ratio > BLOWUP_OVERLAP {
         let i = totals.deepest;
         let s = &summaries[i];
-        let partner = if s.max_overlap_partner & WALL_PARTNER != 0 {
-            let prim = &world.walls.primitives[(s.max_overlap_partner & !WALL_PARTNER) as usize];
-            format!(
-                "wall `{}` (primitive {})",
-                world.case.walls[prim.wall as usize].name,
-                s.max_overlap_partner & !WALL_PARTNER
-            )
-        } else {
-            format!("particle {}", s.max_overlap_partner)
-        };
+        let partner = partner_name(s.max_overlap_partner);
         let x = p.position[i].truncate();
         // The partner's velocity, mass and radius (a wall: at rest, infinite mass and radius).
         let (table, normal, v_partner, m_eff, r_eff, r_min) = if s.max_overlap_partner & WALL_PARTNER != 0 {

@@ -250,6 +250,63 @@ fn base_case_checks_and_runs() {
     assert!(out.join("timeseries.csv").exists());
 }
 
+/// A particle whose velocity turns non-finite stops the step with its id, where it is, what it
+/// touched, and a time step from the critical time: the `auto` step, 1/50 of it, already is, so
+/// half of it. Its centre, non-finite after the drift, fails every test of the domain's faces:
+/// it must not be taken for outflow (it once was, and vanished without a word).
+#[test]
+fn non_finite_state_is_diagnosed() {
+    use granflow::stepper::Stepper;
+    let s = Scratch::new("non_finite_state_is_diagnosed");
+    let world = std::sync::Arc::new(granflow::world::load(&s.case(&base_case())).unwrap());
+    let mut stepper = granflow::cpu::CpuStepper::new(world.clone(), granflow::cpu::initial_state(&world), 1);
+    let id = {
+        let particles = &mut stepper.state_mut().particles;
+        particles.velocity[3].x = f32::NAN;
+        particles.id[3]
+    };
+    let stop = stepper.step(&mut granflow::record::Totals::default()).unwrap_err();
+    assert_eq!(stop.particle_id, id);
+    let expected = format!(
+        "particle {id} (its position non-finite too) has a non-finite position or velocity; it touched nothing"
+    );
+    assert_eq!(stop.what, expected);
+    let critical = world.timing.critical_time;
+    assert!((critical / world.timing.dt - 50.0).abs() < 1e-6, "the auto step is 1/50 of the critical time");
+    let advice = format!("is 1/50.0 of the critical time {critical:.3e} s");
+    let dt = format!("try dt = {:.3e} s", 0.5 * world.params.dt as f64);
+    assert!(stop.advice.contains(&advice) && stop.advice.contains(&dt), "{}", stop.advice);
+}
+
+/// `granflow check` gives each particle set's contact duration at 1 m/s; without damping (e = 1)
+/// it is π sqrt(m*/k) for the linear model and 2.94328 δ_max/v0 with
+/// δ_max = (15 m* v0² / (16 E* sqrt(R*)))^(2/5) for Hertz (two equal spheres: m* = m/2, R* = r/2,
+/// E* = E / (2 (1 - ν²))). Printed to 5 significant digits: within 1e-4.
+#[test]
+fn check_gives_the_contact_duration() {
+    let duration = |stdout: &str| -> f64 {
+        let line = stdout.lines().find(|l| l.starts_with("contact `beads`")).unwrap_or_else(|| panic!("{stdout}"));
+        let after = line.split("touch for ").nth(1).unwrap();
+        after.split(' ').next().unwrap().parse().unwrap()
+    };
+    let r = 0.5 * DIAMETER;
+    let m_eff = 0.5 * GLASS_DENSITY * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+    let linear =
+        expect_accepted("check_linear_duration", with(base_case(), "/materials/glass/restitution", json!(1.0)));
+    let expected = std::f64::consts::PI * (m_eff / GLASS_STIFFNESS).sqrt();
+    assert!((duration(&linear) / expected - 1.0).abs() < 1e-4, "{linear}\nexpected {expected:.5e} s");
+    let (youngs, poisson) = (1e7, 0.3);
+    let mut hertz = with(base_case(), "/materials/glass/restitution", json!(1.0));
+    let model = json!({"type": "hertz", "youngs_modulus": youngs, "poisson_ratio": poisson});
+    set(&mut hertz, "/materials/glass/normal_model", model.clone());
+    set(&mut hertz, "/wall_materials/steel/normal_model", model);
+    let hertz = expect_accepted("check_hertz_duration", hertz);
+    let e_star = youngs / (2.0 * (1.0 - poisson * poisson));
+    let peak = (15.0 * m_eff / (16.0 * e_star * (0.5 * r).sqrt())).powf(0.4);
+    let expected = 2.9432751843247047 * peak;
+    assert!((duration(&hertz) / expected - 1.0).abs() < 1e-4, "{hertz}\nexpected {expected:.5e} s");
+}
+
 // ---------------------------------------------------------------------------------------------
 // Schema errors (parsing)
 // ---------------------------------------------------------------------------------------------
@@ -653,6 +710,18 @@ fn truncated_binary_stl() {
         "is truncated: its header announces 10 triangles (584 bytes) but the file has 184 bytes",
         "export the mesh again",
     );
+}
+
+#[test]
+fn truncated_ascii_stl() {
+    // Cut in the middle of the second triangle's last vertex, as an interrupted copy leaves it.
+    let s = Scratch::new("truncated_ascii_stl");
+    let [a, b] = square(0.01, 0.09, 0.01);
+    let whole = String::from_utf8(ascii_stl("solid chute", &[a, b])).unwrap();
+    let last_vertex = whole.rfind("vertex").unwrap();
+    s.write("chute.stl", &whole.as_bytes()[..last_vertex + "vertex 0.0".len()]);
+    let stderr = rejected_in(&s, &with_stl_wall(base_case(), "chute.stl", 1.0));
+    assert_message(&stderr, "chute.stl (walls[1].shape.file)", "triangle 1 cannot be read", "export the mesh again");
 }
 
 #[test]

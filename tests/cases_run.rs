@@ -46,6 +46,13 @@ fn last_row(csv: &Path) -> Vec<f64> {
     text.lines().last().unwrap().split(',').map(|v| v.parse().unwrap()).collect()
 }
 
+/// The last row's value in the column `name`.
+fn last_value(csv: &Path, name: &str) -> f64 {
+    let text = std::fs::read_to_string(csv).unwrap();
+    let column = text.lines().next().unwrap().split(',').position(|c| c == name).unwrap_or_else(|| panic!("no {name}"));
+    last_row(csv)[column]
+}
+
 #[test]
 fn inflow_rate_outflow_and_outputs() {
     let dir = scratch("flow");
@@ -64,8 +71,25 @@ fn inflow_rate_outflow_and_outputs() {
     assert_eq!(row[1] + row[3], row[2], "present + out = inserted");
     assert!((row[4] - row[3] * mass).abs() < 1e-9 * row[2].max(1.0), "mass out = count out × particle mass");
     assert!(row[3] > 0.5 * row[2], "most beads leave the domain by t = 0.5 s: {} of {}", row[3], row[2]);
+    // By exit face: the counts add up to the total and each face's mass is its count of beads.
+    // They slide off the plate and fall through the floor; a rebound (e = 0.4 from about 1.7 m/s)
+    // rises some 2.5 cm, so nothing reaches the top face 5 cm above the inflow.
+    let csv = out.join("timeseries.csv");
+    let faces = ["xmin", "xmax", "ymin", "ymax", "zmin", "zmax"];
+    let counts: Vec<f64> = faces.iter().map(|f| last_value(&csv, &format!("particles_out_{f}"))).collect();
+    assert_eq!(counts.iter().sum::<f64>(), row[3], "the faces' counts add up to particles_out");
+    for (f, count) in faces.iter().zip(&counts) {
+        let face_mass = last_value(&csv, &format!("mass_out_{f}_kg"));
+        assert!((face_mass - count * mass).abs() < 1e-9 * row[2], "{f}: {face_mass} kg for {count} beads");
+    }
+    assert!(counts[4] >= 0.9 * row[3], "through the floor: {} of {}", counts[4], row[3]);
+    assert_eq!(counts[5], 0.0, "none through the top");
     let log = std::fs::read_to_string(out.join("log.txt")).unwrap();
     assert!(log.contains("done:"));
+    assert!(log.contains(&format!("zmin {} (", counts[4])), "the summary gives the outflow by face:\n{log}");
+    // The default slots hold every contact of this flow.
+    assert_eq!(last_value(&csv, "contacts_without_slot"), 0.0);
+    assert!(!log.contains("no free history slot"), "{log}");
     let pvd = std::fs::read_to_string(out.join("particles.pvd")).unwrap();
     assert_eq!(pvd.matches("<DataSet").count(), 11, "frames at t = 0, 0.05, ..., 0.5");
     for f in 0..11 {
@@ -76,6 +100,68 @@ fn inflow_rate_outflow_and_outputs() {
     // A second run into the same directory must not overwrite it silently.
     let (ok, _, stderr) = granflow(&["run", case.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert!(!ok && stderr.contains("already holds a run"), "{stderr}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// With one history slot a particle, contacts beyond the first find none: each output warns of
+/// those since the last one, the warnings add up to the run's total, which the summary warning
+/// and the time series' last row give too.
+#[test]
+fn slot_overflows_are_reported_at_every_output() {
+    let dir = scratch("slots");
+    let mut case = flow_case(0.2, 0.03);
+    case["numerics"] = json!({"contact_slots": 1});
+    let case = write_case(&dir, &case);
+    let out = dir.join("out");
+    let (ok, _, stderr) =
+        granflow(&["run", case.to_str().unwrap(), "--out", out.to_str().unwrap(), "--backend", "cpu"]);
+    assert!(ok, "{stderr}");
+    let log = std::fs::read_to_string(out.join("log.txt")).unwrap();
+    let count = |line: &str| -> u64 { line.split(": ").nth(2).unwrap().split(' ').next().unwrap().parse().unwrap() };
+    let at_outputs: Vec<u64> = log.lines().filter(|l| l.starts_with("warning: t = ")).map(count).collect();
+    let total = log.lines().find(|l| l.starts_with("warning: over the run: ")).map(count).expect("a summary warning");
+    assert!(at_outputs.len() >= 2 && at_outputs.iter().all(|&n| n > 0), "{log}");
+    assert_eq!(at_outputs.iter().sum::<u64>(), total, "{log}");
+    assert_eq!(last_value(&out.join("timeseries.csv"), "contacts_without_slot"), total as f64);
+    assert!(log.contains("raise numerics.contact_slots (now 1)"), "{log}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// An inflow from a planar STL face (a 6 cm square in the feed's place) with a total mass and no
+/// stop time: it inserts until the mass is reached, the last bead overshooting by at most its
+/// own mass, so ceil(0.01 kg / m) = 30 beads of 0.339 g, all by t = 0.05 s at 0.2 kg/s (and
+/// within the next output interval, the rate being reached only on average).
+#[test]
+fn stl_face_inflow_stops_at_its_total_mass() {
+    let dir = scratch("face");
+    let face = "solid feed\n\
+        facet normal 0 0 1\n outer loop\n vertex -0.08 -0.03 0.25\n vertex -0.02 -0.03 0.25\n vertex -0.02 0.03 0.25\n endloop\n endfacet\n\
+        facet normal 0 0 1\n outer loop\n vertex -0.08 -0.03 0.25\n vertex -0.02 0.03 0.25\n vertex -0.08 0.03 0.25\n endloop\n endfacet\n\
+        endsolid feed\n";
+    std::fs::write(dir.join("feed.stl"), face).unwrap();
+    let mut case = flow_case(0.2, 0.03);
+    case["inflows"][0]["region"] = json!({"type": "stl_face", "file": "feed.stl"});
+    case["inflows"][0].as_object_mut().unwrap().remove("stop");
+    case["inflows"][0]["total_mass"] = json!(0.01);
+    let case = write_case(&dir, &case);
+    let out = dir.join("out");
+    let (ok, _, stderr) =
+        granflow(&["run", case.to_str().unwrap(), "--out", out.to_str().unwrap(), "--backend", "cpu"]);
+    assert!(ok, "{stderr}");
+    let mass = 3000.0 * std::f64::consts::PI / 6.0 * 0.006f64.powi(3);
+    let expected = (0.01 / mass).ceil();
+    assert_eq!(expected, 30.0);
+    let text = std::fs::read_to_string(out.join("timeseries.csv")).unwrap();
+    let inserted: Vec<(f64, f64)> = text
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            (v[0], v[2])
+        })
+        .collect();
+    assert!(inserted.iter().all(|&(_, n)| n <= expected), "never more than the total mass: {inserted:?}");
+    assert!(inserted.iter().filter(|&&(t, _)| t >= 0.099).all(|&(_, n)| n == expected), "{inserted:?}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -129,5 +215,29 @@ fn resume_continues_to_the_same_state() {
         std::fs::read(straight.join(frame)).unwrap() == std::fs::read(split.join(frame)).unwrap(),
         "{frame} differs"
     );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn resume_refuses_a_time_series_of_other_columns() {
+    // A run directory whose time series has other columns (as an older granflow wrote it): resuming
+    // would put its rows under the wrong names, so it stops and leaves every file as it was.
+    let dir = scratch("columns");
+    let case = write_case(&dir, &flow_case(0.2, 0.03));
+    let out = dir.join("out");
+    let (ok, _, e) = granflow(&["run", case.to_str().unwrap(), "--out", out.to_str().unwrap(), "--until", "0.1"]);
+    assert!(ok, "{e}");
+    let series = out.join("timeseries.csv");
+    let text = std::fs::read_to_string(&series).unwrap();
+    let older = text.replacen(",particles_out_xmin,mass_out_xmin_kg", "", 1);
+    assert_ne!(older, text);
+    std::fs::write(&series, &older).unwrap();
+    let files = ["timeseries.csv", "checkpoint.bin", "log.txt", "particles.pvd"];
+    let before: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(out.join(f)).unwrap()).collect();
+    let (ok, _, stderr) = granflow(&["run", "--resume", out.to_str().unwrap(), "--until", "0.2"]);
+    assert!(!ok, "the resume must fail");
+    assert!(stderr.contains("timeseries.csv: its columns are not those this granflow writes"), "{stderr}");
+    let after: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(out.join(f)).unwrap()).collect();
+    assert!(before == after, "a refused resume changed the run's files");
     std::fs::remove_dir_all(&dir).unwrap();
 }

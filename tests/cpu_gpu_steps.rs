@@ -161,6 +161,16 @@ fn trajectories_agree_with_the_cpu_and_gpu_runs_repeat_exactly() {
         "contacts must happen for the check to mean something"
     );
     assert!(rel(gpu_totals.dissipated(), cpu_totals.dissipated()) < 1e-3);
+    // The force on each wall after the last step, from each stepper's own wall-contact rows: within
+    // the one-step tolerance, 1e-5 relative with a 1e-9 N floor (measured: 1.5e-8 N of 1.15 N on
+    // the mesh, where 500 steps left the positions 5e-9 m apart).
+    let (cpu_forces, gpu_forces) = (cpu.wall_forces(), gpu.wall_forces());
+    assert_eq!(cpu_forces.len(), gpu_forces.len());
+    assert!(cpu_forces.iter().any(|f| f.length() > 0.1), "some wall carries the spheres: {cpu_forces:?}");
+    for (w, (c, g)) in cpu_forces.iter().zip(&gpu_forces).enumerate() {
+        println!("wall {w}: cpu {c:?} gpu {g:?} N, difference {:.3e} N", c.distance(*g));
+        assert!(c.distance(*g) <= 1e-5 * c.length() + 1e-9, "wall {w}: cpu {c:?} gpu {g:?}");
+    }
     // Each impact, one by one, as the energy maps will read them.
     assert_eq!(assert_same_impacts(&cpu_log, &gpu_log, 1e-5), cpu_totals.impacts as usize);
     assert!(rel(gpu_totals.impact_energy, cpu_totals.impact_energy) < 1e-5);
