@@ -278,6 +278,39 @@ fn non_finite_state_is_diagnosed() {
     assert!(stop.advice.contains(&advice) && stop.advice.contains(&dt), "{}", stop.advice);
 }
 
+/// A case too large for a device's storage bindings is refused before anything is uploaded, with
+/// the buffer and the size it needs: each of the largest buffers in turn, at one byte too few.
+#[test]
+fn gpu_refuses_buffers_beyond_its_bindings() {
+    use granflow::gpu::stepper::{largest_buffers, too_large_for};
+    let s = Scratch::new("gpu_refuses_buffers_beyond_its_bindings");
+    let world = granflow::world::load(&s.case(&base_case())).unwrap();
+    let buffers = largest_buffers(&world, 1000);
+    let contact_rows = 1000 * world.contact_slots() as u64 * 32;
+    assert_eq!(buffers[0], ("one contact-history buffer", contact_rows));
+    assert_eq!(too_large_for(&world, 1000, 1 << 40, "big"), None);
+    let why = too_large_for(&world, 1000, contact_rows - 1, "small").unwrap();
+    let needed = format!(
+        "1000 particles need {:.1} MiB for one contact-history buffer but small binds",
+        contact_rows as f64 / 1048576.0
+    );
+    assert!(why.starts_with(&needed), "{why}");
+    // With room for one particle the per-particle rows are small: the cell offsets are (cells + 2)
+    // × 4 bytes, the walls binned to the same cells one offset a cell and one entry a primitive
+    // in a cell, the impact log its events. At one byte below the largest, that one is refused.
+    let offsets = (world.grid.num_cells() as u64 + 2) * 4;
+    let cells = &world.walls.wall_cells;
+    let walls_binned = (cells.offsets.len() + cells.items.len()) as u64 * 4;
+    let one = largest_buffers(&world, 1);
+    assert_eq!(one[2], ("the binning grid's cell offsets", offsets));
+    assert_eq!(one[3], ("the walls binned to cells", walls_binned));
+    assert_eq!(one[4], ("the impact log", world.case.numerics.gpu_impact_log as u64 * 64));
+    let (what, largest) = one.into_iter().max_by_key(|&(_, bytes)| bytes).unwrap();
+    let why = too_large_for(&world, 1, largest - 1, "small").unwrap();
+    assert!(why.contains(&format!("for {what} but small binds")), "{why}");
+    assert_eq!(too_large_for(&world, 1, largest, "small"), None);
+}
+
 /// `granflow check` gives each particle set's contact duration at 1 m/s; without damping (e = 1)
 /// it is π sqrt(m*/k) for the linear model and 2.94328 δ_max/v0 with
 /// δ_max = (15 m* v0² / (16 E* sqrt(R*)))^(2/5) for Hertz (two equal spheres: m* = m/2, R* = r/2,

@@ -112,20 +112,38 @@ pub struct GpuStepper {
     warned_ranked: bool,
 }
 
+/// The largest storage buffers of a GPU run with room for `capacity` particles: what each holds
+/// and its size in bytes. Each is bound whole, so each must fit one storage binding.
+pub fn largest_buffers(world: &World, capacity: u64) -> [(&'static str, u64); 5] {
+    let cells = &world.walls.wall_cells;
+    [
+        ("one contact-history buffer", capacity * world.contact_slots() as u64 * size_of::<ContactSlot>() as u64),
+        ("one wall-contact-history buffer", capacity * world.wall_slots() as u64 * size_of::<WallContactSlot>() as u64),
+        ("the binning grid's cell offsets", (world.grid.num_cells() as u64 + 2) * 4),
+        ("the walls binned to cells", (cells.offsets.len() + cells.items.len()) as u64 * 4),
+        ("the impact log", world.case.numerics.gpu_impact_log as u64 * size_of::<ImpactEvent>() as u64),
+    ]
+}
+
+/// Why a run with room for `capacity` particles cannot run on a device whose storage bindings
+/// hold at most `max_binding` bytes; `None` if it can.
+pub fn too_large_for(world: &World, capacity: u64, max_binding: u64, adapter: &str) -> Option<String> {
+    let mib = |bytes: u64| bytes as f64 / 1048576.0;
+    let (what, bytes) = largest_buffers(world, capacity).into_iter().find(|&(_, bytes)| bytes > max_binding)?;
+    Some(format!(
+        "{capacity} particles need {:.1} MiB for {what} but {adapter} binds at most {:.1} MiB: use fewer particles, \
+         numerics.contact_slots or a coarser mesh, or run on the CPU (--backend cpu)",
+        mib(bytes),
+        mib(max_binding)
+    ))
+}
+
 impl GpuStepper {
     pub fn new(ctx: GpuContext, world: Arc<World>, state: SimState) -> Result<Self> {
-        let limits = ctx.device.limits();
-        let max_binding = limits.max_storage_buffer_binding_size;
-        let slot_bytes = world.particle_estimate.max(state.particles.len()) as u64
-            * world.contact_slots() as u64
-            * size_of::<ContactSlot>() as u64;
-        if slot_bytes > max_binding {
-            bail!(
-                "the case needs {:.0} MiB for one contact-history buffer but {} binds at most {:.0} MiB: use fewer particles or numerics.contact_slots, or run on the CPU",
-                slot_bytes as f64 / 1048576.0,
-                ctx.info.name,
-                max_binding as f64 / 1048576.0
-            );
+        let max_binding = ctx.device.limits().max_storage_buffer_binding_size;
+        let capacity = world.particle_estimate.max(state.particles.len()).max(1) as u64;
+        if let Some(why) = too_large_for(&world, capacity, max_binding, &ctx.info.name) {
+            bail!("{why}");
         }
         super::loop_budget::check(&ctx.info.name, &world)?;
         Ok(GpuStepper {
@@ -470,11 +488,28 @@ impl GpuStepper {
         let (s, w) = (world.contact_slots(), world.wall_slots());
         let d = self.device.as_ref().expect("uploaded");
         if d.n as usize + new.len() > d.capacity as usize {
+            // Twice the room, or just enough where twice would not fit the device's bindings.
+            let needed = d.n as u64 + new.len() as u64;
+            let max_binding = self.ctx.device.limits().max_storage_buffer_binding_size;
+            if let Some(why) = too_large_for(&world, needed, max_binding, &self.ctx.info.name) {
+                return Err(Blowup {
+                    kind: StopKind::Gpu,
+                    time,
+                    step: self.state.step,
+                    what: format!("the inflows have brought more particles than estimated: {why}"),
+                    advice: "set numerics.max_particles to the most the run will hold, or run with --backend cpu"
+                        .into(),
+                    particle_id: 0,
+                    position: Vec3::ZERO,
+                });
+            }
+            let fits = |c: u64| too_large_for(&world, c, max_binding, "").is_none();
+            let doubled = 2 * needed;
             self.pull()?;
             for (particle, id) in new {
                 self.state.particles.push(particle, id, s, w);
             }
-            self.min_capacity = 2 * self.state.particles.len();
+            self.min_capacity = if fits(doubled) { doubled } else { needed } as usize;
             self.upload();
             return Ok(());
         }
