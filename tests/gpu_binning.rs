@@ -503,14 +503,16 @@ fn sort_stage_worst_case_cells() {
     }
 }
 
-/// More than 65,535 × 64 particles and cells: the 1D kernels run as 2D dispatches.
+/// More than 65,535 × 64 particles and cells: the 1D kernels run as 2D dispatches. 10^7 cells,
+/// and 8 million particles: about as many as one 128 MiB storage binding (lavapipe's) holds as
+/// vec4 positions (8.39 million; 10^7 would need 160 MB).
 #[test]
 fn two_d_dispatch_matches_cpu() {
     let Some(gpu) = gpu() else { return };
     let mut rng = Rng(8);
-    let grid = GridSpec { origin: Vec3::new(-0.5, -1.0, 0.25), cell_size: 0.01, dims: [170, 160, 160] };
-    let n = 4_300_000;
-    assert!(n > 65_535 * 64 && grid.num_cells() > 65_535 * 64);
+    let grid = GridSpec { origin: Vec3::new(-0.5, -1.0, 0.25), cell_size: 0.01, dims: [250, 200, 200] };
+    let n = 8_000_000;
+    assert!(n > 65_535 * 64 && grid.num_cells() == 10_000_000);
     let positions = random_positions(&mut rng, &grid, n, 0.2);
     let start = Instant::now();
     let (cells, lists) = cpu_bin(&grid, &positions);
