@@ -135,8 +135,8 @@ fn check(case: &Path) -> Result<()> {
         use granflow::physics::restitution::{NormalModel, impact_profile};
         let n = world.material_names.len();
         let p = &world.contacts.particle[kind.material as usize * n + kind.material as usize];
-        let r = 0.5 * kind.size.min_diameter();
-        let m = kind.density * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+        let r = kind.min_radius();
+        let m = kind.mass(r);
         let model = if p.model == granflow::layout::MODEL_HERTZ { NormalModel::Hertz } else { NormalModel::Linear };
         let impact = impact_profile(model, p.damping_ratio as f64, 0.5 * m, p.normal_stiffness as f64, 0.5 * r, 1.0);
         println!(

@@ -290,10 +290,10 @@ pub fn check_blowup(
         } else {
             "it touched nothing".to_string()
         };
-        // Below 1/50 of the critical time (the `auto` default) a step resolves every contact;
-        // a run already there gets half its step.
+        // The `auto` default fraction of the critical time resolves every contact; a run already
+        // there gets half its step.
         let critical = world.timing.critical_time;
-        let suggested = (critical / 50.0).min(0.5 * dt as f64);
+        let suggested = (critical * crate::case::DEFAULT_TIME_STEP_FRACTION).min(0.5 * dt as f64);
         return Err(Blowup {
             kind: StopKind::BlewUp,
             time: state.time,

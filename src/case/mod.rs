@@ -105,8 +105,11 @@ fn default_gravity() -> Vec3 {
 fn default_time_step() -> TimeStep {
     TimeStep::Auto(AutoKeyword::Auto)
 }
+/// The `auto` time step's default fraction of the critical time.
+pub const DEFAULT_TIME_STEP_FRACTION: f64 = 0.02;
+
 fn default_time_step_fraction() -> f64 {
-    0.02
+    DEFAULT_TIME_STEP_FRACTION
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]

@@ -503,7 +503,7 @@ impl GpuStepper {
                     position: Vec3::ZERO,
                 });
             }
-            let fits = |c: u64| too_large_for(&world, c, max_binding, "").is_none();
+            let fits = |c: u64| largest_buffers(&world, c).iter().all(|&(_, bytes)| bytes <= max_binding);
             let doubled = 2 * needed;
             self.pull()?;
             for (particle, id) in new {

@@ -45,8 +45,18 @@ impl ParticleKind {
 }
 
 impl ParticleKind {
+    /// Mass of a sphere of this kind of `radius` [kg].
+    pub fn mass(&self, radius: f64) -> f64 {
+        self.density * 4.0 / 3.0 * std::f64::consts::PI * radius.powi(3)
+    }
+
+    /// Radius of the smallest spheres of this kind [m].
+    pub fn min_radius(&self) -> f64 {
+        0.5 * self.size.min_diameter()
+    }
+
     pub fn particle(&self, position: Vec3, radius: f32, velocity: Vec3) -> NewParticle {
-        let mass = (self.density * 4.0 / 3.0 * std::f64::consts::PI * (radius as f64).powi(3)) as f32;
+        let mass = self.mass(radius as f64) as f32;
         NewParticle {
             position,
             radius,
@@ -164,8 +174,8 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
     let n_mat = material_names.len();
     let n_wall = wall_material_names.len();
     for kind in &kinds {
-        let r = 0.5 * kind.size.min_diameter();
-        let m = kind.density * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+        let r = kind.min_radius();
+        let m = kind.mass(r);
         match &case.materials[&material_names[kind.material as usize]].normal_model {
             NormalModel::Linear { .. } => {
                 let pp = (0..n_mat)
