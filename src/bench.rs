@@ -11,7 +11,9 @@ use crate::gpu::stepper::GpuStepper;
 use crate::record::Totals;
 use crate::stepper::Stepper;
 use crate::world::World;
+use crate::world::particles::Particles;
 use anyhow::{Context, Result, bail};
+use glam::Vec3;
 use std::path::Path;
 use std::process::Command;
 use std::sync::Arc;
@@ -87,6 +89,68 @@ struct Row {
     particle_steps_per_second: f64,
     seconds: f64,
     detail: String,
+    /// The state the run started and ended in: the codes time the same work only if they agree.
+    start: SettleState,
+    end: SettleState,
+}
+
+/// The bulk state of a settle that both codes report (LIGGGHTS' thermo `ke`, `c_rotation` and
+/// `c_centre[3]`, see cases/bench-settle/liggghts_settle.in).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SettleState {
+    pub step: u64,
+    /// Translational and rotational kinetic energy [J]: the rotation comes from the tangential
+    /// forces alone.
+    pub kinetic_energy: f64,
+    pub rotational_energy: f64,
+    /// Height of the centre of mass [m].
+    pub centre_z: f64,
+}
+
+impl SettleState {
+    pub fn of(particles: &Particles, step: u64) -> SettleState {
+        let (mass, moment) = particles
+            .velocity
+            .iter()
+            .zip(&particles.position)
+            .fold((0.0, 0.0), |(m, mz), (v, x)| (m + v.w as f64, mz + v.w as f64 * x.z as f64));
+        let (kinetic_energy, rotational_energy) = particles.kinetic_energies();
+        SettleState { step, kinetic_energy, rotational_energy, centre_z: moment / mass }
+    }
+}
+
+/// The rows of the last thermo table in LIGGGHTS' output, whose columns are those of the settle's
+/// `thermo_style custom step atoms ke c_rotation c_centre[3]`.
+pub fn liggghts_thermo(stdout: &str) -> Result<Vec<SettleState>> {
+    let lines: Vec<&str> = stdout.lines().collect();
+    let header = lines
+        .iter()
+        .rposition(|l| l.split_whitespace().next() == Some("Step"))
+        .context("LIGGGHTS printed no thermo table (a line starting with `Step`)")?;
+    let columns: Vec<&str> = lines[header].split_whitespace().collect();
+    if columns.len() != 5 || columns[2] != "KinEng" || columns[3] != "rotation" || !columns[4].starts_with("centre") {
+        bail!("LIGGGHTS' thermo columns are `{}`, not `Step Atoms KinEng rotation centre[3]`", lines[header].trim());
+    }
+    let mut rows = Vec::new();
+    for line in &lines[header + 1..] {
+        let words: Vec<&str> = line.split_whitespace().collect();
+        let Ok(numbers) = words.iter().map(|w| w.parse::<f64>()).collect::<Result<Vec<f64>, _>>() else {
+            break;
+        };
+        if numbers.len() != 5 {
+            break;
+        }
+        rows.push(SettleState {
+            step: numbers[0] as u64,
+            kinetic_energy: numbers[2],
+            rotational_energy: numbers[3],
+            centre_z: numbers[4],
+        });
+    }
+    if rows.is_empty() {
+        bail!("LIGGGHTS' thermo table has no rows");
+    }
+    Ok(rows)
 }
 
 impl Row {
@@ -96,7 +160,7 @@ impl Row {
 }
 
 /// The settle's case text at `size`: the case itself, or the box widened (walls x1, y1 moved).
-fn case_text(size: BenchSize) -> Result<String> {
+pub fn case_text(size: BenchSize) -> Result<String> {
     if size == BenchSize::Settle {
         return Ok(CASE.to_string());
     }
@@ -118,22 +182,27 @@ fn case_text(size: BenchSize) -> Result<String> {
     Ok(serde_json::to_string_pretty(&case)?)
 }
 
-fn bench_world(size: BenchSize) -> Result<Arc<World>> {
-    let text = case_text(size)?;
-    let file = "cases/bench-settle/case.json";
-    let case = crate::case::parse(&text, file)?;
-    crate::case::validate(&case, file)?;
-    let world = crate::world::build(case, Path::new("."), file)?;
+pub fn bench_world(size: BenchSize) -> Result<Arc<World>> {
+    let world = settle_world(&case_text(size)?)?;
     let n = world.initial.len() as u64;
     if n != size.particles() {
         bail!("the settle of {} spheres placed {n}", size.particles());
     }
-    Ok(Arc::new(world))
+    Ok(world)
+}
+
+/// The world of a settle's case `text` (`case_text`, perhaps edited), validated as a case file is.
+pub fn settle_world(text: &str) -> Result<Arc<World>> {
+    let file = "cases/bench-settle/case.json";
+    let case = crate::case::parse(text, file)?;
+    crate::case::validate(&case, file)?;
+    Ok(Arc::new(crate::world::build(case, Path::new("."), file)?))
 }
 
 fn granflow_row(world: &Arc<World>, steps: u64, threads: usize) -> Result<Row> {
     let state = initial_state(world);
     let n = state.particles.len() as f64;
+    let start = SettleState::of(&state.particles, 0);
     let mut stepper = CpuStepper::new(world.clone(), state, threads);
     let mut totals = Totals::default();
     let started = Instant::now();
@@ -141,6 +210,7 @@ fn granflow_row(world: &Arc<World>, steps: u64, threads: usize) -> Result<Row> {
         stepper.step(&mut totals)?;
     }
     let seconds = started.elapsed().as_secs_f64();
+    let end = SettleState::of(&stepper.state().particles, steps);
     let t = stepper.timings();
     let share = |x: f64| 100.0 * x / t.total();
     Ok(Row {
@@ -158,6 +228,8 @@ fn granflow_row(world: &Arc<World>, steps: u64, threads: usize) -> Result<Row> {
             share(t.inflow_outflow),
             share(t.recording),
         ),
+        start,
+        end,
     })
 }
 
@@ -168,6 +240,7 @@ fn gpu_row(ctx: GpuContext, world: &Arc<World>, steps: u64) -> Result<Row> {
     let interval = world.case.numerics.reorder_interval;
     let state = initial_state(world);
     let n = state.particles.len() as f64;
+    let start = SettleState::of(&state.particles, 0);
     let mut stepper = GpuStepper::new(ctx, world.clone(), state)?;
     let mut totals = Totals::default();
     stepper.step(&mut totals)?;
@@ -176,8 +249,9 @@ fn gpu_row(ctx: GpuContext, world: &Arc<World>, steps: u64) -> Result<Row> {
     for _ in 0..steps {
         stepper.step(&mut totals)?;
     }
-    stepper.state();
+    let particles = &stepper.state().particles;
     let seconds = started.elapsed().as_secs_f64();
+    let end = SettleState::of(particles, steps + 1);
     if let Some(stop) = stepper.take_stop() {
         return Err(stop.into());
     }
@@ -188,16 +262,25 @@ fn gpu_row(ctx: GpuContext, world: &Arc<World>, steps: u64) -> Result<Row> {
         particle_steps_per_second: n * steps as f64 / seconds,
         seconds,
         detail: format!("{adapter}; reorder on the device every {interval} steps included"),
+        start,
+        end,
     })
 }
 
-/// LIGGGHTS' input for the settle at `size`, `steps` steps on `ranks` MPI ranks: the case's
-/// input; for a scaled settle with the box's side (domain, walls x2 and y2, fill region) set; on
-/// several ranks with the domain split along x (`processors N 1 1`). LIGGGHTS' own choice for
+/// LIGGGHTS' input for the settle at `size`, `steps` steps on `ranks` MPI ranks, a thermo row
+/// every `thermo_every` steps: the case's input; for a scaled settle with the box's side (domain,
+/// walls x2 and y2, fill region) set; with the spheres at `centres` instead of the lattice when
+/// given; on several ranks with the domain split along x (`processors N 1 1`). LIGGGHTS' own choice for
 /// the cubic box splits it along z, where the bed fills only the lowest 0.11 m: on 2 ranks one
 /// held 46,575 of the 50,625 spheres, and 3,000 steps took 7.19 s against 7.11 s on one rank;
 /// split along x, 4.39 s.
-fn liggghts_input(size: BenchSize, steps: u64, ranks: usize) -> Result<String> {
+pub fn liggghts_input(
+    size: BenchSize,
+    steps: u64,
+    ranks: usize,
+    thermo_every: u64,
+    centres: Option<&[Vec3]>,
+) -> Result<String> {
     let side = size.side();
     let mut text = LIGGGHTS_INPUT.to_string();
     // The fill region ends half a pitch past the last lattice point, so rounding cannot drop a row.
@@ -221,6 +304,14 @@ fn liggghts_input(size: BenchSize, steps: u64, ranks: usize) -> Result<String> {
     if ranks > 1 {
         replacements.push(("newton        off", format!("newton        off\nprocessors    {ranks} 1 1")));
     }
+    if let Some(centres) = centres {
+        // Each f32 coordinate printed as the shortest f64 that is exactly it.
+        let atoms: Vec<String> = centres
+            .iter()
+            .map(|c| format!("create_atoms 1 single {} {} {} units box", c.x as f64, c.y as f64, c.z as f64))
+            .collect();
+        replacements.push(("create_atoms 1 region fill", atoms.join("\n")));
+    }
     for (from, to) in replacements {
         if !text.contains(from) {
             bail!("cases/bench-settle/liggghts_settle.in no longer contains `{from}`");
@@ -229,7 +320,11 @@ fn liggghts_input(size: BenchSize, steps: u64, ranks: usize) -> Result<String> {
     }
     Ok(text
         .lines()
-        .map(|l| if l.starts_with("run ") { format!("run {steps}") } else { l.to_string() })
+        .map(|l| match l.split_whitespace().next() {
+            Some("run") => format!("run {steps}"),
+            Some("thermo") => format!("thermo {thermo_every}"),
+            _ => l.to_string(),
+        })
         .collect::<Vec<_>>()
         .join("\n"))
 }
@@ -239,7 +334,7 @@ fn liggghts_row(size: BenchSize, steps: u64, ranks: usize) -> Result<Row> {
     let dir = std::env::temp_dir().join(format!("granflow-bench-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let input = dir.join("settle.in");
-    std::fs::write(&input, liggghts_input(size, steps, ranks)?)?;
+    std::fs::write(&input, liggghts_input(size, steps, ranks, steps.div_ceil(10), None)?)?;
     let mut cmd = if ranks == 1 {
         Command::new("liggghts")
     } else {
@@ -262,6 +357,7 @@ fn liggghts_row(size: BenchSize, steps: u64, ranks: usize) -> Result<Row> {
     let words: Vec<&str> = line.split_whitespace().collect();
     let seconds: f64 = words[3].parse()?;
     let atoms: f64 = words[words.iter().position(|w| *w == "with").unwrap() + 1].parse()?;
+    let thermo = liggghts_thermo(&stdout)?;
     Ok(Row {
         code: "LIGGGHTS 3.8".into(),
         workers: ranks.to_string(),
@@ -269,6 +365,8 @@ fn liggghts_row(size: BenchSize, steps: u64, ranks: usize) -> Result<Row> {
         particle_steps_per_second: atoms * steps as f64 / seconds,
         seconds,
         detail: format!("{atoms} atoms, loop time {seconds:.2} s"),
+        start: thermo[0],
+        end: thermo[thermo.len() - 1],
     })
 }
 
@@ -331,6 +429,46 @@ fn print_rows(rows: &[Row]) {
             r.seconds,
             ratio,
             r.detail
+        );
+    }
+}
+
+/// How far each run's centre of mass fell and the kinetic energy it ended with, against LIGGGHTS
+/// on as many ranks (the GPU: against LIGGGHTS' first row). The codes time the same work only
+/// where these agree: the same lattice must compact by the same height.
+fn print_end_states(rows: &[Row]) {
+    println!("\nend states (the codes time the same work only if the centre of mass falls as far in both)");
+    println!(
+        "{:<14} {:>8} {:>8} {:>15} {:>12} {:>13} {:>20} {:>20}",
+        "code",
+        "threads",
+        "step",
+        "centre z [mm]",
+        "fell [mm]",
+        "vs LIGGGHTS",
+        "translational KE [J]",
+        "rotational KE [J]"
+    );
+    let fell = |r: &Row| r.start.centre_z - r.end.centre_z;
+    let liggghts = |r: &Row| r.code.starts_with("LIGGGHTS");
+    for r in rows {
+        let peer = rows
+            .iter()
+            .find(|p| liggghts(p) && p.worker_count == r.worker_count)
+            .or_else(|| rows.iter().find(|p| liggghts(p)));
+        let versus = peer
+            .filter(|p| !std::ptr::eq(*p, r))
+            .map_or("-".to_string(), |p| format!("{:+.2} %", 100.0 * (fell(r) / fell(p) - 1.0)));
+        println!(
+            "{:<14} {:>8} {:>8} {:>15.4} {:>12.4} {:>13} {:>20.4e} {:>20.4e}",
+            r.code,
+            r.workers,
+            r.end.step,
+            1e3 * r.end.centre_z,
+            1e3 * fell(r),
+            versus,
+            r.end.kinetic_energy,
+            r.end.rotational_energy
         );
     }
 }
@@ -406,6 +544,7 @@ pub fn run(opts: &BenchOptions) -> Result<()> {
         }
         let rows = fastest_rounds(rounds);
         print_rows(&rows);
+        print_end_states(&rows);
         let best = |prefix: &str| {
             rows.iter()
                 .filter(|r| r.code.starts_with(prefix))
@@ -442,18 +581,44 @@ mod tests {
         // The fill places exactly those (world::build's lattice), and the case is the bench case.
         assert_eq!(bench_world(BenchSize::Scaled(10_000)).unwrap().initial.len(), 10_000);
         assert_eq!(case_text(BenchSize::Settle).unwrap(), CASE);
-        // LIGGGHTS' input for the case itself is the case's input, but for the run length.
-        let same = liggghts_input(BenchSize::Settle, 30_000, 1).unwrap();
+        // LIGGGHTS' input for the case itself is the case's input, but for the run length and
+        // the thermo interval.
+        let same = liggghts_input(BenchSize::Settle, 30_000, 1, 5000, None).unwrap();
         assert_eq!(same.lines().collect::<Vec<_>>(), LIGGGHTS_INPUT.lines().collect::<Vec<_>>());
         // On two ranks, one line more: the split along x, before the box is created.
-        let split = liggghts_input(BenchSize::Settle, 30_000, 2).unwrap();
+        let split = liggghts_input(BenchSize::Settle, 30_000, 2, 5000, None).unwrap();
         let mut expected: Vec<&str> = LIGGGHTS_INPUT.lines().collect();
         let newton = expected.iter().position(|l| l.starts_with("newton")).unwrap();
         expected.insert(newton + 1, "processors    2 1 1");
         assert!(newton < expected.iter().position(|l| l.starts_with("create_box")).unwrap());
         assert_eq!(split.lines().collect::<Vec<_>>(), expected);
-        let wide = liggghts_input(BenchSize::Scaled(10_000), 500, 1).unwrap();
+        let wide = liggghts_input(BenchSize::Scaled(10_000), 500, 1, 50, None).unwrap();
         assert!(wide.contains("region        domain block 0 0.09 0 0.09 0 0.2") && wide.contains("run 500"), "{wide}");
+        assert!(wide.contains("\nthermo 50\n") && wide.contains("thermo_modify"), "{wide}");
+    }
+
+    #[test]
+    fn liggghts_thermo_rows_are_read_from_its_last_table() {
+        // As LIGGGHTS 3.8 prints it (a setup run first, then the run).
+        let stdout = "Memory usage per processor = 9.04772 Mbytes
+    Step    Atoms         KinEng       rotation       centre[3 
+       0    10000              0              0         0.0572 
+Loop time of 0.01 on 1 procs for 0 steps with 10000 atoms
+Memory usage per processor = 9.04772 Mbytes
+    Step    Atoms         KinEng       rotation       centre[3 
+       0    10000              0              0         0.0572 
+     100    10000  4.0311283e-05  1.5e-07    0.057195095 
+Loop time of 0.0555362 on 1 procs for 100 steps with 10000 atoms, finish time Wed Dec 16 20:10:50 2026
+";
+        let rows = liggghts_thermo(stdout).unwrap();
+        assert_eq!(rows.len(), 2);
+        assert_eq!(rows[0], SettleState { step: 0, kinetic_energy: 0.0, rotational_energy: 0.0, centre_z: 0.0572 });
+        assert_eq!(rows[1].step, 100);
+        assert_eq!((rows[1].kinetic_energy, rows[1].rotational_energy), (4.0311283e-05, 1.5e-07));
+        assert_eq!(rows[1].centre_z, 0.057195095);
+        let other = liggghts_thermo("Step Atoms KinEng\n0 10 0\n").unwrap_err().to_string();
+        assert!(other.contains("not `Step Atoms KinEng rotation centre[3]`"), "{other}");
+        assert!(liggghts_thermo("ERROR: Unknown command").is_err());
     }
 
     #[test]
@@ -465,6 +630,8 @@ mod tests {
             particle_steps_per_second: 1e6 / seconds,
             seconds,
             detail: format!("{seconds}"),
+            start: SettleState { step: 0, kinetic_energy: 0.0, rotational_energy: 0.0, centre_z: 0.0572 },
+            end: SettleState { step: 1000, kinetic_energy: 1e-6, rotational_energy: 1e-7, centre_z: 0.0499 },
         };
         // LIGGGHTS on 2 ranks failed in the first round and ran in the second and third.
         let rounds = vec![

@@ -115,19 +115,25 @@ impl Particles {
         permute_rows(&mut self.wall_contacts, order, wall_slots, &mut placed);
     }
 
+    /// Translational plus rotational kinetic energy [J].
     pub fn kinetic_energy(&self) -> f64 {
-        self.velocity
-            .iter()
-            .zip(&self.angular_velocity)
-            .zip(&self.position)
-            .map(|((v, w), p)| {
-                let m = v.w as f64;
+        let (translational, rotational) = self.kinetic_energies();
+        translational + rotational
+    }
+
+    /// Translational and rotational kinetic energy, ½ m v² and ½ I ω² summed [J].
+    pub fn kinetic_energies(&self) -> (f64, f64) {
+        self.velocity.iter().zip(&self.angular_velocity).zip(&self.position).fold(
+            // From +0: `sum` starts at −0, which an empty domain would print as "-0".
+            (0.0, 0.0),
+            |(translational, rotational), ((v, w), p)| {
                 let inertia = sphere_inertia(v.w, p.w) as f64;
-                0.5 * m * v.truncate().as_dvec3().length_squared()
-                    + 0.5 * inertia * w.truncate().as_dvec3().length_squared()
-            })
-            // fold from +0: `sum` starts at −0, which an empty domain would print as "-0".
-            .fold(0.0, |total, e| total + e)
+                (
+                    translational + 0.5 * v.w as f64 * v.truncate().as_dvec3().length_squared(),
+                    rotational + 0.5 * inertia * w.truncate().as_dvec3().length_squared(),
+                )
+            },
+        )
     }
 
     /// All the liquid [m^3]: free on the particles, and in bridges (each side holds what it gave).

@@ -1,0 +1,169 @@
+//! granflow against LIGGGHTS 3.8, the code our users trust, from the same start: the bench's
+//! settle (cases/bench-settle: 4 mm glass beads of 2,500 kg/m³, restitution 0.5, friction 0.5,
+//! five walls), its lowest 10 layers in a 0.09 m box (4,000 spheres), each centre jittered by up
+//! to 0.15 mm so that the lattice's columns buckle and the bed collapses into a random packing;
+//! with the bench's linear spring-dashpot (LIGGGHTS `hooke`) and with Hertz-Mindlin (`hertz`,
+//! E = 5 MPa and ν = 0.3 as LIGGGHTS' input gives them). The stored references are LIGGGHTS'
+//! output for the inputs this test generates (`bench::liggghts_input` with the jittered centres;
+//! the Hertz input is the linear one with `model hertz`), and the generated input must equal the
+//! stored one: each reference belongs to exactly this start.
+//!
+//! Granular collapse is chaotic and the codes differ in details (LIGGGHTS lets the normal force
+//! pull at the end of a contact; granflow clips it and sets the damping so the restitution is
+//! still 0.5), so they are compared on bulk measures, with tolerances from three jittered starts
+//! (seeds 7, 8, 9) and from granflow with the friction changed to 0.4 (docs/validation.md).
+
+use glam::Vec3;
+use granflow::bench::{BenchSize, SettleState, case_text, liggghts_input, liggghts_thermo, settle_world};
+use granflow::cpu::{CpuStepper, initial_state};
+use granflow::record::Totals;
+use granflow::stepper::{SimState, Stepper};
+use granflow::world::World;
+use granflow::world::sizes::Rng;
+use std::path::Path;
+use std::sync::Arc;
+
+const SIZE: BenchSize = BenchSize::Scaled(10_000);
+/// Lattice layers kept, from the floor up: all 25 of the settle, jittered, collapse hard enough to
+/// overlap past granflow's 5 % blow-up limit.
+const LAYERS: f32 = 10.0;
+const JITTER: f64 = 0.15e-3;
+const SEED: u64 = 7;
+const STEPS: u64 = 20_000;
+const THERMO_EVERY: u64 = 1250;
+/// The collapse: the steps in which the bed falls and rearranges; after them its kinetic energy
+/// stays below a tenth of its peak.
+const COLLAPSE_STEPS: u64 = 10_000;
+/// The first impacts and the buckling, before the bed's motion is chaotic in its details.
+const BUCKLING_STEPS: u64 = 5_000;
+
+/// LIGGGHTS' input for the linear model (the Hertz input follows from it).
+const INPUT: &str = "tests/data/liggghts_jittered_settle.in";
+
+#[derive(Clone, Copy, Debug)]
+enum Model {
+    Linear,
+    Hertz,
+}
+
+impl Model {
+    /// The bench's case with this model: linear as it is; Hertz with LIGGGHTS' Young's modulus and
+    /// Poisson ratio for beads and walls, and Mindlin's tangential stiffness (the default).
+    fn world(self) -> Arc<World> {
+        let mut case: serde_json::Value = serde_json::from_str(&case_text(SIZE).unwrap()).unwrap();
+        if let Model::Hertz = self {
+            for (kind, name) in [("materials", "glass"), ("wall_materials", "wall")] {
+                let material = &mut case[kind][name];
+                material["normal_model"] =
+                    serde_json::json!({"type": "hertz", "youngs_modulus": 5e6, "poisson_ratio": 0.3});
+                material.as_object_mut().unwrap().remove("tangential_stiffness_ratio");
+            }
+        }
+        settle_world(&serde_json::to_string(&case).unwrap()).unwrap()
+    }
+
+    fn liggghts_input(self, linear: &str) -> String {
+        match self {
+            Model::Linear => linear.to_string(),
+            Model::Hertz => linear.replace("model hooke", "model hertz"),
+        }
+    }
+
+    fn liggghts_output(self) -> &'static str {
+        match self {
+            Model::Linear => "tests/data/liggghts_jittered_settle.log",
+            Model::Hertz => "tests/data/liggghts_jittered_settle_hertz.log",
+        }
+    }
+}
+
+/// The start: the settle's lowest layers, jittered inside the box.
+fn start(world: &World) -> SimState {
+    let mut state = initial_state(world);
+    let lowest: Vec<bool> = state.particles.position.iter().map(|x| x.z < LAYERS * 0.0044 + 0.001).collect();
+    state.particles.retain(&lowest, world.contact_slots(), world.wall_slots());
+    let mut rng = Rng::new(SEED);
+    let top = Vec3::from(world.params.domain_max);
+    for x in &mut state.particles.position {
+        let mut jitter = || rng.range(-JITTER, JITTER) as f32;
+        let moved = x.truncate() + Vec3::new(jitter(), jitter(), jitter());
+        *x = moved.clamp(Vec3::splat(x.w), top - x.w).extend(x.w);
+    }
+    state
+}
+
+/// LIGGGHTS' thermo rows for `model`, after checking that its stored input is the one this start
+/// generates.
+fn reference(model: Model, state: &SimState) -> Vec<SettleState> {
+    let centres: Vec<Vec3> = state.particles.position.iter().map(|x| x.truncate()).collect();
+    let linear = liggghts_input(SIZE, STEPS, 1, THERMO_EVERY, Some(&centres)).unwrap();
+    let output = model.liggghts_output();
+    if linear != std::fs::read_to_string(INPUT).unwrap() {
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR"));
+        let (fresh, input) = (dir.join("liggghts_jittered_settle.in"), dir.join(format!("liggghts_{model:?}.in")));
+        std::fs::write(&fresh, &linear).unwrap();
+        std::fs::write(&input, model.liggghts_input(&linear)).unwrap();
+        panic!(
+            "the start no longer gives {INPUT}; if that is meant, regenerate the references: cp {} {INPUT}, then \
+             liggghts -in {} -log none -echo none > {output}, and the same for the other model",
+            fresh.display(),
+            input.display()
+        );
+    }
+    let rows = liggghts_thermo(&std::fs::read_to_string(output).unwrap()).unwrap();
+    assert_eq!(rows.len() as u64, STEPS / THERMO_EVERY + 1, "{output}");
+    rows
+}
+
+fn collapse_matches_liggghts(model: Model) {
+    let world = model.world();
+    let state = start(&world);
+    assert_eq!(state.particles.len(), 4000);
+    let reference = reference(model, &state);
+    let mut stepper = CpuStepper::new(world, state, 0);
+    let mut totals = Totals::default();
+    let mut ours = vec![SettleState::of(&stepper.state().particles, 0)];
+    for step in 1..=STEPS {
+        stepper.step(&mut totals).unwrap();
+        if step % THERMO_EVERY == 0 {
+            ours.push(SettleState::of(&stepper.state().particles, step));
+        }
+    }
+    let start_z = reference[0].centre_z;
+    assert!((ours[0].centre_z - start_z).abs() < 1e-9, "the same start: {} against {start_z}", ours[0].centre_z);
+    println!("{model:?}: step, centre z granflow / LIGGGHTS [mm], kinetic energy granflow / LIGGGHTS [J]");
+    for (g, l) in ours.iter().zip(&reference) {
+        assert_eq!(g.step, l.step);
+        let (kg, kl) = (g.kinetic_energy + g.rotational_energy, l.kinetic_energy + l.rotational_energy);
+        println!("{:>6} {:>10.5} {:>10.5} {:>12.4e} {:>12.4e}", g.step, 1e3 * g.centre_z, 1e3 * l.centre_z, kg, kl);
+        if g.step <= COLLAPSE_STEPS {
+            // Measured at most 0.058 mm apart over both models and three starts; granflow with
+            // friction 0.4 instead of 0.5 is 0.15 mm (linear) and 0.19 mm (Hertz) off LIGGGHTS.
+            assert!(
+                (g.centre_z - l.centre_z).abs() < 0.1e-3,
+                "{model:?}, step {}: centre of mass at {} m, LIGGGHTS {} m",
+                g.step,
+                g.centre_z,
+                l.centre_z
+            );
+        }
+        if g.step <= BUCKLING_STEPS && kl > 0.0 {
+            // Measured within 2.2 % (friction 0.4: 8.6 % and 9.3 % off at step 5,000).
+            assert!((kg / kl - 1.0).abs() < 0.05, "{model:?}, step {}: kinetic energy {kg} J, LIGGGHTS {kl} J", g.step);
+        }
+    }
+    // The settled bed: the fall of its centre of mass, within 2 % (measured at most 0.80 %).
+    let fall = start_z - reference.last().unwrap().centre_z;
+    let our_fall = start_z - ours.last().unwrap().centre_z;
+    assert!((our_fall / fall - 1.0).abs() < 0.02, "{model:?}: fell {our_fall} m, LIGGGHTS {fall} m");
+}
+
+#[test]
+fn linear_collapse_matches_liggghts() {
+    collapse_matches_liggghts(Model::Linear);
+}
+
+#[test]
+fn hertz_collapse_matches_liggghts() {
+    collapse_matches_liggghts(Model::Hertz);
+}
