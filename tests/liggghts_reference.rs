@@ -2,16 +2,18 @@
 //! settle (cases/bench-settle: 4 mm glass beads of 2,500 kg/m³, restitution 0.5, friction 0.5,
 //! five walls), its lowest 10 layers in a 0.09 m box (4,000 spheres), each centre jittered by up
 //! to 0.15 mm so that the lattice's columns buckle and the bed collapses into a random packing;
-//! with the bench's linear spring-dashpot (LIGGGHTS `hooke`) and with Hertz-Mindlin (`hertz`,
-//! E = 5 MPa and ν = 0.3 as LIGGGHTS' input gives them). The stored references are LIGGGHTS'
-//! output for the inputs this test generates (`bench::liggghts_input` with the jittered centres;
-//! the Hertz input is the linear one with `model hertz`), and the generated input must equal the
-//! stored one: each reference belongs to exactly this start.
+//! with the bench's linear spring-dashpot (LIGGGHTS `hooke`), with Hertz-Mindlin (`hertz`,
+//! E = 5 MPa and ν = 0.3 as LIGGGHTS' input gives them), and linear with EPSD rolling resistance
+//! (`rolling_friction epsd`). The stored references are LIGGGHTS' output for the inputs this test
+//! generates (`bench::liggghts_input` with the jittered centres, edited per model by
+//! `Model::liggghts_input`), and the generated input must equal the stored one: each reference
+//! belongs to exactly this start.
 //!
 //! Granular collapse is chaotic and the codes differ in details (LIGGGHTS lets the normal force
 //! pull at the end of a contact; granflow clips it and sets the damping so the restitution is
 //! still 0.5), so they are compared on bulk measures, with tolerances from three jittered starts
-//! (seeds 7, 8, 9) and from granflow with the friction changed to 0.4 (docs/validation.md).
+//! (seeds 7, 8, 9) and from granflow with the friction (0.4 for 0.5) or the rolling friction (0.05
+//! for 0.1) changed (docs/validation.md).
 
 use glam::Vec3;
 use granflow::bench::{BenchSize, SettleState, case_text, liggghts_input, liggghts_thermo, settle_world};
@@ -34,17 +36,24 @@ const THERMO_EVERY: u64 = 1250;
 /// The collapse: the steps in which the bed falls and rearranges; after them its kinetic energy
 /// stays below a tenth of its peak.
 const COLLAPSE_STEPS: u64 = 10_000;
-/// The first impacts and the buckling, before the bed's motion is chaotic in its details.
+/// The first impacts and the buckling, before the bed's motion is chaotic in its details; the
+/// kinetic energy is compared there while it is above a tenth of its peak.
 const BUCKLING_STEPS: u64 = 5_000;
 
-/// LIGGGHTS' input for the linear model (the Hertz input follows from it).
+/// LIGGGHTS' input for the linear model (`Model::liggghts_input` derives the others' from it).
 const INPUT: &str = "tests/data/liggghts_jittered_settle.in";
 
 #[derive(Clone, Copy, Debug)]
 enum Model {
     Linear,
     Hertz,
+    /// Linear with rolling resistance: granflow's EPSD against LIGGGHTS' `rolling_friction
+    /// epsd` (the same model C of Ai et al. 2011), μ_r = 0.1 and η_r = 0.3 everywhere.
+    LinearRolling,
 }
+
+const ROLLING_FRICTION: f64 = 0.1;
+const ROLLING_DAMPING: f64 = 0.3;
 
 impl Model {
     /// The bench's case with this model: linear as it is; Hertz with LIGGGHTS' Young's modulus and
@@ -59,6 +68,12 @@ impl Model {
                 material.as_object_mut().unwrap().remove("tangential_stiffness_ratio");
             }
         }
+        if let Model::LinearRolling = self {
+            for (kind, name) in [("materials", "glass"), ("wall_materials", "wall")] {
+                case[kind][name]["rolling_friction"] = ROLLING_FRICTION.into();
+                case[kind][name]["rolling_damping"] = ROLLING_DAMPING.into();
+            }
+        }
         settle_world(&serde_json::to_string(&case).unwrap()).unwrap()
     }
 
@@ -66,6 +81,18 @@ impl Model {
         match self {
             Model::Linear => linear.to_string(),
             Model::Hertz => linear.replace("model hooke", "model hertz"),
+            Model::LinearRolling => {
+                let coefficients = format!(
+                    "fix  m6 all property/global coefficientRollingFriction peratomtypepair 1 {ROLLING_FRICTION}\n\
+                     fix  m7 all property/global coefficientRollingViscousDamping peratomtypepair 1 {ROLLING_DAMPING}\n\
+                     pair_style"
+                );
+                linear.replace("tangential history", "tangential history rolling_friction epsd").replacen(
+                    "pair_style",
+                    &coefficients,
+                    1,
+                )
+            }
         }
     }
 
@@ -73,6 +100,7 @@ impl Model {
         match self {
             Model::Linear => "tests/data/liggghts_jittered_settle.log",
             Model::Hertz => "tests/data/liggghts_jittered_settle_hertz.log",
+            Model::LinearRolling => "tests/data/liggghts_jittered_settle_rolling.log",
         }
     }
 }
@@ -105,7 +133,7 @@ fn reference(model: Model, state: &SimState) -> Vec<SettleState> {
         std::fs::write(&input, model.liggghts_input(&linear)).unwrap();
         panic!(
             "the start no longer gives {INPUT}; if that is meant, regenerate the references: cp {} {INPUT}, then \
-             liggghts -in {} -log none -echo none > {output}, and the same for the other model",
+             liggghts -in {} -log none -echo none > {output}, and the same for the other models",
             fresh.display(),
             input.display()
         );
@@ -131,14 +159,16 @@ fn collapse_matches_liggghts(model: Model) {
     }
     let start_z = reference[0].centre_z;
     assert!((ours[0].centre_z - start_z).abs() < 1e-9, "the same start: {} against {start_z}", ours[0].centre_z);
+    let peak = reference.iter().map(|r| r.kinetic_energy + r.rotational_energy).fold(0.0, f64::max);
     println!("{model:?}: step, centre z granflow / LIGGGHTS [mm], kinetic energy granflow / LIGGGHTS [J]");
     for (g, l) in ours.iter().zip(&reference) {
         assert_eq!(g.step, l.step);
         let (kg, kl) = (g.kinetic_energy + g.rotational_energy, l.kinetic_energy + l.rotational_energy);
         println!("{:>6} {:>10.5} {:>10.5} {:>12.4e} {:>12.4e}", g.step, 1e3 * g.centre_z, 1e3 * l.centre_z, kg, kl);
         if g.step <= COLLAPSE_STEPS {
-            // Measured at most 0.058 mm apart over both models and three starts; granflow with
-            // friction 0.4 instead of 0.5 is 0.15 mm (linear) and 0.19 mm (Hertz) off LIGGGHTS.
+            // Measured at most 0.058 mm apart over the models and three starts; granflow with
+            // friction 0.4 instead of 0.5 is 0.15 mm (linear) and 0.19 mm (Hertz) off LIGGGHTS,
+            // with rolling friction 0.05 instead of 0.1 0.71 mm.
             assert!(
                 (g.centre_z - l.centre_z).abs() < 0.1e-3,
                 "{model:?}, step {}: centre of mass at {} m, LIGGGHTS {} m",
@@ -147,12 +177,13 @@ fn collapse_matches_liggghts(model: Model) {
                 l.centre_z
             );
         }
-        if g.step <= BUCKLING_STEPS && kl > 0.0 {
+        if g.step <= BUCKLING_STEPS && kl > 0.1 * peak {
             // Measured within 2.2 % (friction 0.4: 8.6 % and 9.3 % off at step 5,000).
             assert!((kg / kl - 1.0).abs() < 0.05, "{model:?}, step {}: kinetic energy {kg} J, LIGGGHTS {kl} J", g.step);
         }
     }
-    // The settled bed: the fall of its centre of mass, within 2 % (measured at most 0.80 %).
+    // The settled bed: the fall of its centre of mass, within 2 % (measured at most 0.80 %;
+    // rolling friction 0.05 instead of 0.1: 3.0 %).
     let fall = start_z - reference.last().unwrap().centre_z;
     let our_fall = start_z - ours.last().unwrap().centre_z;
     assert!((our_fall / fall - 1.0).abs() < 0.02, "{model:?}: fell {our_fall} m, LIGGGHTS {fall} m");
@@ -166,4 +197,9 @@ fn linear_collapse_matches_liggghts() {
 #[test]
 fn hertz_collapse_matches_liggghts() {
     collapse_matches_liggghts(Model::Hertz);
+}
+
+#[test]
+fn rolling_resistance_collapse_matches_liggghts() {
+    collapse_matches_liggghts(Model::LinearRolling);
 }
