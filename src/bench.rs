@@ -99,6 +99,8 @@ struct Row {
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct SettleState {
     pub step: u64,
+    /// Particles in the domain (LIGGGHTS' `atoms`: those not lost through its boundary).
+    pub particles: u64,
     /// Translational and rotational kinetic energy [J]: the rotation comes from the tangential
     /// forces alone.
     pub kinetic_energy: f64,
@@ -115,12 +117,22 @@ impl SettleState {
             .zip(&particles.position)
             .fold((0.0, 0.0), |(m, mz), (v, x)| (m + v.w as f64, mz + v.w as f64 * x.z as f64));
         let (kinetic_energy, rotational_energy) = particles.kinetic_energies();
-        SettleState { step, kinetic_energy, rotational_energy, centre_z: moment / mass }
+        SettleState {
+            step,
+            particles: particles.len() as u64,
+            kinetic_energy,
+            rotational_energy,
+            centre_z: moment / mass,
+        }
     }
 }
 
 /// The rows of the last thermo table in LIGGGHTS' output, whose columns are those of the settle's
-/// `thermo_style custom step atoms ke c_rotation c_centre[3]`.
+/// `thermo_style custom step atoms ke c_rotation c_centre[3]`. LIGGGHTS' `compute com` divides by
+/// the group's mass at the start of the run, not updated as atoms leave the box (an orifice's
+/// discharge: after 20,000 steps 16.16 mm where its own dump of the 2,226 atoms left averages
+/// 18.41 mm), so the centre is scaled by the atoms at the start over those left: exact for
+/// spheres of one mass, as in the settles.
 pub fn liggghts_thermo(stdout: &str) -> Result<Vec<SettleState>> {
     let lines: Vec<&str> = stdout.lines().collect();
     let header = lines
@@ -131,7 +143,7 @@ pub fn liggghts_thermo(stdout: &str) -> Result<Vec<SettleState>> {
     if columns.len() != 5 || columns[2] != "KinEng" || columns[3] != "rotation" || !columns[4].starts_with("centre") {
         bail!("LIGGGHTS' thermo columns are `{}`, not `Step Atoms KinEng rotation centre[3]`", lines[header].trim());
     }
-    let mut rows = Vec::new();
+    let mut rows: Vec<SettleState> = Vec::new();
     for line in &lines[header + 1..] {
         let words: Vec<&str> = line.split_whitespace().collect();
         let Ok(numbers) = words.iter().map(|w| w.parse::<f64>()).collect::<Result<Vec<f64>, _>>() else {
@@ -140,11 +152,14 @@ pub fn liggghts_thermo(stdout: &str) -> Result<Vec<SettleState>> {
         if numbers.len() != 5 {
             break;
         }
+        let atoms = numbers[1] as u64;
+        let at_start = rows.first().map_or(atoms, |r| r.particles);
         rows.push(SettleState {
             step: numbers[0] as u64,
+            particles: atoms,
             kinetic_energy: numbers[2],
             rotational_energy: numbers[3],
-            centre_z: numbers[4],
+            centre_z: numbers[4] * at_start as f64 / atoms as f64,
         });
     }
     if rows.is_empty() {
@@ -305,12 +320,7 @@ pub fn liggghts_input(
         replacements.push(("newton        off", format!("newton        off\nprocessors    {ranks} 1 1")));
     }
     if let Some(centres) = centres {
-        // Each f32 coordinate printed as the shortest f64 that is exactly it.
-        let atoms: Vec<String> = centres
-            .iter()
-            .map(|c| format!("create_atoms 1 single {} {} {} units box", c.x as f64, c.y as f64, c.z as f64))
-            .collect();
-        replacements.push(("create_atoms 1 region fill", atoms.join("\n")));
+        replacements.push(("create_atoms 1 region fill", liggghts_atoms(centres)));
     }
     for (from, to) in replacements {
         if !text.contains(from) {
@@ -327,6 +337,17 @@ pub fn liggghts_input(
         })
         .collect::<Vec<_>>()
         .join("\n"))
+}
+
+/// LIGGGHTS' input lines that create one sphere (atom type 1) at each of `centres`, each f32
+/// coordinate printed as the shortest f64 that is exactly it, so both codes start from the same
+/// positions.
+pub fn liggghts_atoms(centres: &[Vec3]) -> String {
+    let lines: Vec<String> = centres
+        .iter()
+        .map(|c| format!("create_atoms 1 single {} {} {} units box", c.x as f64, c.y as f64, c.z as f64))
+        .collect();
+    lines.join("\n")
 }
 
 /// Runs LIGGGHTS on the same case for `steps` steps and reads its loop time.
@@ -612,10 +633,16 @@ Loop time of 0.0555362 on 1 procs for 100 steps with 10000 atoms, finish time We
 ";
         let rows = liggghts_thermo(stdout).unwrap();
         assert_eq!(rows.len(), 2);
-        assert_eq!(rows[0], SettleState { step: 0, kinetic_energy: 0.0, rotational_energy: 0.0, centre_z: 0.0572 });
+        let start =
+            SettleState { step: 0, particles: 10000, kinetic_energy: 0.0, rotational_energy: 0.0, centre_z: 0.0572 };
+        assert_eq!(rows[0], start);
         assert_eq!(rows[1].step, 100);
         assert_eq!((rows[1].kinetic_energy, rows[1].rotational_energy), (4.0311283e-05, 1.5e-07));
         assert_eq!(rows[1].centre_z, 0.057195095);
+        // Atoms lost: the centre rescaled by the atoms at the start over those left.
+        let lost = stdout.replace("     100    10000  4.0311283e-05", "     100     8000  4.0311283e-05");
+        let rows = liggghts_thermo(&lost).unwrap();
+        assert_eq!((rows[1].particles, rows[1].centre_z), (8000, 0.057195095 * 10000.0 / 8000.0));
         let other = liggghts_thermo("Step Atoms KinEng\n0 10 0\n").unwrap_err().to_string();
         assert!(other.contains("not `Step Atoms KinEng rotation centre[3]`"), "{other}");
         assert!(liggghts_thermo("ERROR: Unknown command").is_err());
@@ -630,8 +657,20 @@ Loop time of 0.0555362 on 1 procs for 100 steps with 10000 atoms, finish time We
             particle_steps_per_second: 1e6 / seconds,
             seconds,
             detail: format!("{seconds}"),
-            start: SettleState { step: 0, kinetic_energy: 0.0, rotational_energy: 0.0, centre_z: 0.0572 },
-            end: SettleState { step: 1000, kinetic_energy: 1e-6, rotational_energy: 1e-7, centre_z: 0.0499 },
+            start: SettleState {
+                step: 0,
+                particles: 10,
+                kinetic_energy: 0.0,
+                rotational_energy: 0.0,
+                centre_z: 0.0572,
+            },
+            end: SettleState {
+                step: 1000,
+                particles: 10,
+                kinetic_energy: 1e-6,
+                rotational_energy: 1e-7,
+                centre_z: 0.0499,
+            },
         };
         // LIGGGHTS on 2 ranks failed in the first round and ran in the second and third.
         let rounds = vec![

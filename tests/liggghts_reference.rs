@@ -16,7 +16,9 @@
 //! for 0.1) changed (docs/validation.md).
 
 use glam::Vec3;
-use granflow::bench::{BenchSize, SettleState, case_text, liggghts_input, liggghts_thermo, settle_world};
+use granflow::bench::{
+    BenchSize, SettleState, case_text, liggghts_atoms, liggghts_input, liggghts_thermo, settle_world,
+};
 use granflow::cpu::{CpuStepper, initial_state};
 use granflow::record::Totals;
 use granflow::stepper::{SimState, Stepper};
@@ -110,6 +112,12 @@ fn start(world: &World) -> SimState {
     let mut state = initial_state(world);
     let lowest: Vec<bool> = state.particles.position.iter().map(|x| x.z < LAYERS * 0.0044 + 0.001).collect();
     state.particles.retain(&lowest, world.contact_slots(), world.wall_slots());
+    jitter(world, &mut state);
+    state
+}
+
+/// Moves each centre by up to `JITTER` per axis (seed `SEED`), keeping the spheres inside the box.
+fn jitter(world: &World, state: &mut SimState) {
     let mut rng = Rng::new(SEED);
     let top = Vec3::from(world.params.domain_max);
     for x in &mut state.particles.position {
@@ -117,14 +125,17 @@ fn start(world: &World) -> SimState {
         let moved = x.truncate() + Vec3::new(jitter(), jitter(), jitter());
         *x = moved.clamp(Vec3::splat(x.w), top - x.w).extend(x.w);
     }
-    state
+}
+
+/// The sphere centres of `state`.
+fn centres(state: &SimState) -> Vec<Vec3> {
+    state.particles.position.iter().map(|x| x.truncate()).collect()
 }
 
 /// LIGGGHTS' thermo rows for `model`, after checking that its stored input is the one this start
 /// generates.
 fn reference(model: Model, state: &SimState) -> Vec<SettleState> {
-    let centres: Vec<Vec3> = state.particles.position.iter().map(|x| x.truncate()).collect();
-    let linear = liggghts_input(SIZE, STEPS, 1, THERMO_EVERY, Some(&centres)).unwrap();
+    let linear = liggghts_input(SIZE, STEPS, 1, THERMO_EVERY, Some(&centres(state))).unwrap();
     let output = model.liggghts_output();
     if linear != std::fs::read_to_string(INPUT).unwrap() {
         let dir = Path::new(env!("CARGO_TARGET_TMPDIR"));
@@ -143,20 +154,27 @@ fn reference(model: Model, state: &SimState) -> Vec<SettleState> {
     rows
 }
 
+/// Runs the CPU stepper from `state` for `steps` steps and reads it as LIGGGHTS' thermo does:
+/// at the start and every `every` steps.
+fn run(world: Arc<World>, state: SimState, steps: u64, every: u64) -> Vec<SettleState> {
+    let mut stepper = CpuStepper::new(world, state, 0);
+    let mut totals = Totals::default();
+    let mut rows = vec![SettleState::of(&stepper.state().particles, 0)];
+    for step in 1..=steps {
+        stepper.step(&mut totals).unwrap();
+        if step % every == 0 {
+            rows.push(SettleState::of(&stepper.state().particles, step));
+        }
+    }
+    rows
+}
+
 fn collapse_matches_liggghts(model: Model) {
     let world = model.world();
     let state = start(&world);
     assert_eq!(state.particles.len(), 4000);
     let reference = reference(model, &state);
-    let mut stepper = CpuStepper::new(world, state, 0);
-    let mut totals = Totals::default();
-    let mut ours = vec![SettleState::of(&stepper.state().particles, 0)];
-    for step in 1..=STEPS {
-        stepper.step(&mut totals).unwrap();
-        if step % THERMO_EVERY == 0 {
-            ours.push(SettleState::of(&stepper.state().particles, step));
-        }
-    }
+    let ours = run(world, state, STEPS, THERMO_EVERY);
     let start_z = reference[0].centre_z;
     assert!((ours[0].centre_z - start_z).abs() < 1e-9, "the same start: {} against {start_z}", ours[0].centre_z);
     let peak = reference.iter().map(|r| r.kinetic_energy + r.rotational_energy).fold(0.0, f64::max);
@@ -202,4 +220,113 @@ fn hertz_collapse_matches_liggghts() {
 #[test]
 fn rolling_resistance_collapse_matches_liggghts() {
     collapse_matches_liggghts(Model::LinearRolling);
+}
+
+/// The discharge of a bin through the square orifice of its STL floor (tests/data/
+/// orifice_discharge.json: 2,535 beads of 4 mm on a 4.4 mm lattice, jittered as above, Hertz
+/// with E = 100 MPa, restitution and friction 0.5; a 60 mm bin whose floor, 16 triangles, has a
+/// 24 mm (6 diameters) square hole; beads leave through the domain's bottom 20 mm below). LIGGGHTS
+/// gets the floor as a `mesh/surface` of the same STL file, the side walls as planes, and loses
+/// the beads that leave its box.
+const ORIFICE_CASE: &str = "tests/data/orifice_discharge.json";
+const ORIFICE_INPUT: &str = "tests/data/liggghts_orifice.in";
+const ORIFICE_OUTPUT: &str = "tests/data/liggghts_orifice.log";
+const ORIFICE_STEPS: u64 = 50_000;
+const ORIFICE_THERMO_EVERY: u64 = 2500;
+/// From 0.2 s the discharge is steady (Beverloo's regime): the rate is measured from here.
+const STEADY_FROM: u64 = 20_000;
+
+/// LIGGGHTS' input for the orifice discharge from `centres`.
+fn orifice_input(centres: &[Vec3]) -> String {
+    let walls: String = [("xw1", "xplane 0.0"), ("xw2", "xplane 0.06"), ("yw1", "yplane 0.0"), ("yw2", "yplane 0.06")]
+        .iter()
+        .map(|(name, plane)| {
+            format!("fix {name} all wall/gran model hertz tangential history primitive type 1 {plane}\n")
+        })
+        .collect();
+    format!(
+        "# granflow's tests/data/orifice_discharge.json for LIGGGHTS 3.8 (run from the repository root)
+atom_style    granular
+atom_modify   map array
+boundary      f f f
+newton        off
+communicate   single vel yes
+units         si
+region        domain block 0 0.06 0 0.06 -0.02 0.1 units box
+create_box    1 domain
+neighbor      0.0008 bin
+neigh_modify  delay 0
+fix  m1 all property/global youngsModulus peratomtype 1.e8
+fix  m2 all property/global poissonsRatio peratomtype 0.3
+fix  m3 all property/global coefficientRestitution peratomtypepair 1 0.5
+fix  m4 all property/global coefficientFriction peratomtypepair 1 0.5
+pair_style gran model hertz tangential history
+pair_coeff * *
+timestep 0.00001
+fix gravi all gravity 9.81 vector 0.0 0.0 -1.0
+fix floor all mesh/surface file tests/data/orifice_floor.stl type 1
+fix floorwall all wall/gran model hertz tangential history mesh n_meshes 1 meshes floor
+{walls}{atoms}
+set group all density 2500 diameter 0.004
+fix integr all nve/sphere
+compute rotation all erotate/sphere
+compute centre all com
+thermo_style custom step atoms ke c_rotation c_centre[3]
+thermo {ORIFICE_THERMO_EVERY}
+thermo_modify lost ignore norm no
+run {ORIFICE_STEPS}
+",
+        atoms = liggghts_atoms(centres)
+    )
+}
+
+#[test]
+fn orifice_discharge_matches_liggghts() {
+    let world = Arc::new(granflow::world::load(Path::new(ORIFICE_CASE)).unwrap());
+    let mut state = initial_state(&world);
+    assert_eq!(state.particles.len(), 2535);
+    jitter(&world, &mut state);
+    let input = orifice_input(&centres(&state));
+    if input != std::fs::read_to_string(ORIFICE_INPUT).unwrap() {
+        let fresh = Path::new(env!("CARGO_TARGET_TMPDIR")).join("liggghts_orifice.in");
+        std::fs::write(&fresh, &input).unwrap();
+        panic!(
+            "the start no longer gives {ORIFICE_INPUT}; if that is meant, regenerate the reference: cp {} \
+             {ORIFICE_INPUT} && liggghts -in {ORIFICE_INPUT} -log none -echo none > {ORIFICE_OUTPUT}",
+            fresh.display()
+        );
+    }
+    let reference = liggghts_thermo(&std::fs::read_to_string(ORIFICE_OUTPUT).unwrap()).unwrap();
+    assert_eq!(reference.len() as u64, ORIFICE_STEPS / ORIFICE_THERMO_EVERY + 1);
+    let ours = run(world, state, ORIFICE_STEPS, ORIFICE_THERMO_EVERY);
+    println!("step, beads discharged granflow / LIGGGHTS, centre z granflow / LIGGGHTS [mm]");
+    let n = reference[0].particles;
+    for (g, l) in ours.iter().zip(&reference) {
+        assert_eq!(g.step, l.step);
+        println!(
+            "{:>6} {:>6} {:>6} {:>10.4} {:>10.4}",
+            g.step,
+            n - g.particles,
+            n - l.particles,
+            1e3 * g.centre_z,
+            1e3 * l.centre_z
+        );
+    }
+    // The bed falls onto the floor and the first beads leave as in LIGGGHTS: the same count out
+    // at 0.1 s within 10 beads (measured 2; the starts of seeds 8 and 9: 5 and 4).
+    let first = (10_000 / ORIFICE_THERMO_EVERY) as usize;
+    let out = |s: &SettleState| (n - s.particles) as f64;
+    assert!(
+        (out(&ours[first]) - out(&reference[first])).abs() <= 10.0,
+        "beads out at step 10,000: {} against LIGGGHTS' {}",
+        out(&ours[first]),
+        out(&reference[first])
+    );
+    // The steady discharge rate, 0.2 s to 0.5 s, within 10 % of LIGGGHTS' (measured +5.7 %; the
+    // starts of seeds 8 and 9: +1.6 %, +2.8 %). Friction 0.3 instead of 0.5 raises granflow's by
+    // only 4.4 %: this checks the mesh floor, its orifice edges and the outflow, not friction.
+    let steady = (STEADY_FROM / ORIFICE_THERMO_EVERY) as usize;
+    let rate = |rows: &[SettleState]| (out(&rows[rows.len() - 1]) - out(&rows[steady])) / 0.3;
+    let (ours_rate, theirs) = (rate(&ours), rate(&reference));
+    assert!((ours_rate / theirs - 1.0).abs() < 0.1, "{ours_rate} beads/s against LIGGGHTS' {theirs}");
 }
