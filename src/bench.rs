@@ -90,14 +90,14 @@ struct Row {
     seconds: f64,
     detail: String,
     /// The state the run started and ended in: the codes time the same work only if they agree.
-    start: SettleState,
-    end: SettleState,
+    start: BulkState,
+    end: BulkState,
 }
 
-/// The bulk state of a settle that both codes report (LIGGGHTS' thermo `ke`, `c_rotation` and
+/// The bulk state of a run that both codes report (LIGGGHTS' thermo `atoms`, `ke`, `c_rotation` and
 /// `c_centre[3]`, see cases/bench-settle/liggghts_settle.in).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct SettleState {
+pub struct BulkState {
     pub step: u64,
     /// Particles in the domain (LIGGGHTS' `atoms`: those not lost through its boundary).
     pub particles: u64,
@@ -109,15 +109,15 @@ pub struct SettleState {
     pub centre_z: f64,
 }
 
-impl SettleState {
-    pub fn of(particles: &Particles, step: u64) -> SettleState {
+impl BulkState {
+    pub fn of(particles: &Particles, step: u64) -> BulkState {
         let (mass, moment) = particles
             .velocity
             .iter()
             .zip(&particles.position)
             .fold((0.0, 0.0), |(m, mz), (v, x)| (m + v.w as f64, mz + v.w as f64 * x.z as f64));
         let (kinetic_energy, rotational_energy) = particles.kinetic_energies();
-        SettleState {
+        BulkState {
             step,
             particles: particles.len() as u64,
             kinetic_energy,
@@ -133,7 +133,7 @@ impl SettleState {
 /// discharge: after 20,000 steps 16.16 mm where its own dump of the 2,226 atoms left averages
 /// 18.41 mm), so the centre is scaled by the atoms at the start over those left: exact for
 /// spheres of one mass, as in the settles.
-pub fn liggghts_thermo(stdout: &str) -> Result<Vec<SettleState>> {
+pub fn liggghts_thermo(stdout: &str) -> Result<Vec<BulkState>> {
     let lines: Vec<&str> = stdout.lines().collect();
     let header = lines
         .iter()
@@ -143,7 +143,7 @@ pub fn liggghts_thermo(stdout: &str) -> Result<Vec<SettleState>> {
     if columns.len() != 5 || columns[2] != "KinEng" || columns[3] != "rotation" || !columns[4].starts_with("centre") {
         bail!("LIGGGHTS' thermo columns are `{}`, not `Step Atoms KinEng rotation centre[3]`", lines[header].trim());
     }
-    let mut rows: Vec<SettleState> = Vec::new();
+    let mut rows: Vec<BulkState> = Vec::new();
     for line in &lines[header + 1..] {
         let words: Vec<&str> = line.split_whitespace().collect();
         let Ok(numbers) = words.iter().map(|w| w.parse::<f64>()).collect::<Result<Vec<f64>, _>>() else {
@@ -154,7 +154,7 @@ pub fn liggghts_thermo(stdout: &str) -> Result<Vec<SettleState>> {
         }
         let atoms = numbers[1] as u64;
         let at_start = rows.first().map_or(atoms, |r| r.particles);
-        rows.push(SettleState {
+        rows.push(BulkState {
             step: numbers[0] as u64,
             particles: atoms,
             kinetic_energy: numbers[2],
@@ -217,7 +217,7 @@ pub fn settle_world(text: &str) -> Result<Arc<World>> {
 fn granflow_row(world: &Arc<World>, steps: u64, threads: usize) -> Result<Row> {
     let state = initial_state(world);
     let n = state.particles.len() as f64;
-    let start = SettleState::of(&state.particles, 0);
+    let start = BulkState::of(&state.particles, 0);
     let mut stepper = CpuStepper::new(world.clone(), state, threads);
     let mut totals = Totals::default();
     let started = Instant::now();
@@ -225,7 +225,7 @@ fn granflow_row(world: &Arc<World>, steps: u64, threads: usize) -> Result<Row> {
         stepper.step(&mut totals)?;
     }
     let seconds = started.elapsed().as_secs_f64();
-    let end = SettleState::of(&stepper.state().particles, steps);
+    let end = BulkState::of(&stepper.state().particles, steps);
     let t = stepper.timings();
     let share = |x: f64| 100.0 * x / t.total();
     Ok(Row {
@@ -255,7 +255,7 @@ fn gpu_row(ctx: GpuContext, world: &Arc<World>, steps: u64) -> Result<Row> {
     let interval = world.case.numerics.reorder_interval;
     let state = initial_state(world);
     let n = state.particles.len() as f64;
-    let start = SettleState::of(&state.particles, 0);
+    let start = BulkState::of(&state.particles, 0);
     let mut stepper = GpuStepper::new(ctx, world.clone(), state)?;
     let mut totals = Totals::default();
     stepper.step(&mut totals)?;
@@ -266,7 +266,7 @@ fn gpu_row(ctx: GpuContext, world: &Arc<World>, steps: u64) -> Result<Row> {
     }
     let particles = &stepper.state().particles;
     let seconds = started.elapsed().as_secs_f64();
-    let end = SettleState::of(particles, steps + 1);
+    let end = BulkState::of(particles, steps + 1);
     if let Some(stop) = stepper.take_stop() {
         return Err(stop.into());
     }
@@ -634,7 +634,7 @@ Loop time of 0.0555362 on 1 procs for 100 steps with 10000 atoms, finish time We
         let rows = liggghts_thermo(stdout).unwrap();
         assert_eq!(rows.len(), 2);
         let start =
-            SettleState { step: 0, particles: 10000, kinetic_energy: 0.0, rotational_energy: 0.0, centre_z: 0.0572 };
+            BulkState { step: 0, particles: 10000, kinetic_energy: 0.0, rotational_energy: 0.0, centre_z: 0.0572 };
         assert_eq!(rows[0], start);
         assert_eq!(rows[1].step, 100);
         assert_eq!((rows[1].kinetic_energy, rows[1].rotational_energy), (4.0311283e-05, 1.5e-07));
@@ -657,14 +657,8 @@ Loop time of 0.0555362 on 1 procs for 100 steps with 10000 atoms, finish time We
             particle_steps_per_second: 1e6 / seconds,
             seconds,
             detail: format!("{seconds}"),
-            start: SettleState {
-                step: 0,
-                particles: 10,
-                kinetic_energy: 0.0,
-                rotational_energy: 0.0,
-                centre_z: 0.0572,
-            },
-            end: SettleState {
+            start: BulkState { step: 0, particles: 10, kinetic_energy: 0.0, rotational_energy: 0.0, centre_z: 0.0572 },
+            end: BulkState {
                 step: 1000,
                 particles: 10,
                 kinetic_energy: 1e-6,

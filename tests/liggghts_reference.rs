@@ -16,9 +16,7 @@
 //! for 0.1) changed (docs/validation.md).
 
 use glam::Vec3;
-use granflow::bench::{
-    BenchSize, SettleState, case_text, liggghts_atoms, liggghts_input, liggghts_thermo, settle_world,
-};
+use granflow::bench::{BenchSize, BulkState, case_text, liggghts_atoms, liggghts_input, liggghts_thermo, settle_world};
 use granflow::cpu::{CpuStepper, initial_state};
 use granflow::record::Totals;
 use granflow::stepper::{SimState, Stepper};
@@ -134,7 +132,7 @@ fn centres(state: &SimState) -> Vec<Vec3> {
 
 /// LIGGGHTS' thermo rows for `model`, after checking that its stored input is the one this start
 /// generates.
-fn reference(model: Model, state: &SimState) -> Vec<SettleState> {
+fn reference(model: Model, state: &SimState) -> Vec<BulkState> {
     let linear = liggghts_input(SIZE, STEPS, 1, THERMO_EVERY, Some(&centres(state))).unwrap();
     let output = model.liggghts_output();
     if linear != std::fs::read_to_string(INPUT).unwrap() {
@@ -156,14 +154,14 @@ fn reference(model: Model, state: &SimState) -> Vec<SettleState> {
 
 /// Runs the CPU stepper from `state` for `steps` steps and reads it as LIGGGHTS' thermo does:
 /// at the start and every `every` steps.
-fn run(world: Arc<World>, state: SimState, steps: u64, every: u64) -> Vec<SettleState> {
+fn run(world: Arc<World>, state: SimState, steps: u64, every: u64) -> Vec<BulkState> {
     let mut stepper = CpuStepper::new(world, state, 0);
     let mut totals = Totals::default();
-    let mut rows = vec![SettleState::of(&stepper.state().particles, 0)];
+    let mut rows = vec![BulkState::of(&stepper.state().particles, 0)];
     for step in 1..=steps {
         stepper.step(&mut totals).unwrap();
         if step % every == 0 {
-            rows.push(SettleState::of(&stepper.state().particles, step));
+            rows.push(BulkState::of(&stepper.state().particles, step));
         }
     }
     rows
@@ -315,7 +313,7 @@ fn orifice_discharge_matches_liggghts() {
     // The bed falls onto the floor and the first beads leave as in LIGGGHTS: the same count out
     // at 0.1 s within 10 beads (measured 2; the starts of seeds 8 and 9: 5 and 4).
     let first = (10_000 / ORIFICE_THERMO_EVERY) as usize;
-    let out = |s: &SettleState| (n - s.particles) as f64;
+    let out = |s: &BulkState| (n - s.particles) as f64;
     assert!(
         (out(&ours[first]) - out(&reference[first])).abs() <= 10.0,
         "beads out at step 10,000: {} against LIGGGHTS' {}",
@@ -326,7 +324,7 @@ fn orifice_discharge_matches_liggghts() {
     // starts of seeds 8 and 9: +1.6 %, +2.8 %). Friction 0.3 instead of 0.5 raises granflow's by
     // only 4.4 %: this checks the mesh floor, its orifice edges and the outflow, not friction.
     let steady = (STEADY_FROM / ORIFICE_THERMO_EVERY) as usize;
-    let rate = |rows: &[SettleState]| (out(&rows[rows.len() - 1]) - out(&rows[steady])) / 0.3;
+    let rate = |rows: &[BulkState]| (out(&rows[rows.len() - 1]) - out(&rows[steady])) / 0.3;
     let (ours_rate, theirs) = (rate(&ours), rate(&reference));
     assert!((ours_rate / theirs - 1.0).abs() < 0.1, "{ours_rate} beads/s against LIGGGHTS' {theirs}");
 }
