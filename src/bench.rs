@@ -470,28 +470,72 @@ fn print_end_states(rows: &[Row]) {
         "translational KE [J]",
         "rotational KE [J]"
     );
-    let fell = |r: &Row| r.start.centre_z - r.end.centre_z;
-    let liggghts = |r: &Row| r.code.starts_with("LIGGGHTS");
     for r in rows {
-        let peer = rows
-            .iter()
-            .find(|p| liggghts(p) && p.worker_count == r.worker_count)
-            .or_else(|| rows.iter().find(|p| liggghts(p)));
-        let versus = peer
-            .filter(|p| !std::ptr::eq(*p, r))
-            .map_or("-".to_string(), |p| format!("{:+.2} %", 100.0 * (fell(r) / fell(p) - 1.0)));
+        let versus = fall_against_peer(rows, r).map_or("-".to_string(), |(d, _)| format!("{:+.2} %", 100.0 * d));
         println!(
             "{:<14} {:>8} {:>8} {:>15.4} {:>12.4} {:>13} {:>20.4e} {:>20.4e}",
             r.code,
             r.workers,
             r.end.step,
             1e3 * r.end.centre_z,
-            1e3 * fell(r),
+            1e3 * r.fall(),
             versus,
             r.end.kinetic_energy,
             r.end.rotational_energy
         );
     }
+    for warning in different_work(rows) {
+        println!("warning: {warning}");
+    }
+}
+
+/// How far the falls of granflow and LIGGGHTS may differ before the bench warns that they did not
+/// run the same physics: the settle's agree within 0.05 %, the jittered collapses' within 0.8 %
+/// (docs/validation.md).
+const SAME_WORK_TOLERANCE: f64 = 0.02;
+
+impl Row {
+    /// How far the centre of mass fell from the start [m].
+    fn fall(&self) -> f64 {
+        self.start.centre_z - self.end.centre_z
+    }
+
+    /// The code and, but for the GPU, its threads or ranks.
+    fn describe(&self) -> String {
+        if self.worker_count == 0 { self.code.clone() } else { format!("{} on {}", self.code, self.workers) }
+    }
+}
+
+/// A granflow row's fall relative to LIGGGHTS' (`fall / peer's − 1`) and that peer: LIGGGHTS on as
+/// many ranks, for the GPU its first row; `None` for LIGGGHTS' rows and where nothing fell.
+fn fall_against_peer<'a>(rows: &'a [Row], r: &Row) -> Option<(f64, &'a Row)> {
+    let liggghts = |p: &Row| p.code.starts_with("LIGGGHTS");
+    if liggghts(r) {
+        return None;
+    }
+    let peer = rows
+        .iter()
+        .find(|p| liggghts(p) && p.worker_count == r.worker_count)
+        .or_else(|| rows.iter().find(|p| liggghts(p)))?;
+    (peer.fall().abs() > 1e-9).then(|| (r.fall() / peer.fall() - 1.0, peer))
+}
+
+/// The granflow rows whose fall differs from LIGGGHTS' by more than `SAME_WORK_TOLERANCE`.
+fn different_work(rows: &[Row]) -> Vec<String> {
+    rows.iter()
+        .filter_map(|r| {
+            let (difference, peer) = fall_against_peer(rows, r)?;
+            (difference.abs() > SAME_WORK_TOLERANCE).then(|| {
+                format!(
+                    "{} fell {:+.1} % against {}: the codes did not run the same physics, so their ratio \
+                     compares different work (check both inputs)",
+                    r.describe(),
+                    100.0 * difference,
+                    peer.describe()
+                )
+            })
+        })
+        .collect()
 }
 
 pub fn run(opts: &BenchOptions) -> Result<()> {
@@ -646,6 +690,43 @@ Loop time of 0.0555362 on 1 procs for 100 steps with 10000 atoms, finish time We
         let other = liggghts_thermo("Step Atoms KinEng\n0 10 0\n").unwrap_err().to_string();
         assert!(other.contains("not `Step Atoms KinEng rotation centre[3]`"), "{other}");
         assert!(liggghts_thermo("ERROR: Unknown command").is_err());
+    }
+
+    #[test]
+    fn falls_unlike_liggghts_are_warned() {
+        let row = |code: &str, workers: usize, fell: f64| Row {
+            code: code.into(),
+            workers: workers.to_string(),
+            worker_count: workers,
+            particle_steps_per_second: 1e6,
+            seconds: 1.0,
+            detail: String::new(),
+            start: BulkState { step: 0, particles: 10, kinetic_energy: 0.0, rotational_energy: 0.0, centre_z: 0.05 },
+            end: BulkState {
+                step: 9,
+                particles: 10,
+                kinetic_energy: 0.0,
+                rotational_energy: 0.0,
+                centre_z: 0.05 - fell,
+            },
+        };
+        let rows = [
+            row("granflow cpu", 1, 0.00101),
+            row("LIGGGHTS 3.8", 1, 0.001),
+            row("granflow cpu", 2, 0.00103),
+            row("LIGGGHTS 3.8", 2, 0.001),
+            row("granflow gpu", 0, 0.00097),
+        ];
+        let (d, peer) = fall_against_peer(&rows, &rows[2]).unwrap();
+        assert!((d - 0.03).abs() < 1e-9 && peer.workers == "2");
+        assert!(fall_against_peer(&rows, &rows[1]).is_none(), "LIGGGHTS is the reference");
+        let warnings = different_work(&rows);
+        assert_eq!(warnings.len(), 2, "{warnings:?}");
+        assert!(warnings[0].starts_with("granflow cpu on 2 fell +3.0 % against LIGGGHTS 3.8 on 2"), "{}", warnings[0]);
+        assert!(warnings[1].starts_with("granflow gpu fell -3.0 % against LIGGGHTS 3.8 on 1"), "{}", warnings[1]);
+        // Nothing fell (a run of a step or two from rest): no ratio, no warning.
+        let still = [row("granflow cpu", 1, 1e-12), row("LIGGGHTS 3.8", 1, 0.0)];
+        assert!(fall_against_peer(&still, &still[0]).is_none() && different_work(&still).is_empty());
     }
 
     #[test]
