@@ -22,9 +22,11 @@ impl Outflow {
 
     /// The faces something left through: `zmin 38 (1.800e0 kg), xmin 2 (1.140e-1 kg)`; `none`.
     pub fn by_face(&self) -> String {
-        let faces: Vec<String> = (0..6)
-            .filter(|&f| self.count[f] > 0)
-            .map(|f| format!("{} {} ({:.3e} kg)", Outflow::FACES[f], self.count[f], self.mass[f]))
+        let faces: Vec<String> = Outflow::FACES
+            .iter()
+            .enumerate()
+            .filter(|&(f, _)| self.count[f] > 0)
+            .map(|(f, face)| format!("{face} {} ({:.3e} kg)", self.count[f], self.mass[f]))
             .collect();
         if faces.is_empty() { "none".into() } else { faces.join(", ") }
     }

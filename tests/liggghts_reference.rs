@@ -60,18 +60,19 @@ impl Model {
     /// Poisson ratio for beads and walls, and Mindlin's tangential stiffness (the default).
     fn world(self) -> Arc<World> {
         let mut case: serde_json::Value = serde_json::from_str(&case_text(SIZE).unwrap()).unwrap();
-        if let Model::Hertz = self {
-            for (kind, name) in [("materials", "glass"), ("wall_materials", "wall")] {
-                let material = &mut case[kind][name];
-                material["normal_model"] =
-                    serde_json::json!({"type": "hertz", "youngs_modulus": 5e6, "poisson_ratio": 0.3});
-                material.as_object_mut().unwrap().remove("tangential_stiffness_ratio");
-            }
-        }
-        if let Model::LinearRolling = self {
-            for (kind, name) in [("materials", "glass"), ("wall_materials", "wall")] {
-                case[kind][name]["rolling_friction"] = ROLLING_FRICTION.into();
-                case[kind][name]["rolling_damping"] = ROLLING_DAMPING.into();
+        for (kind, name) in [("materials", "glass"), ("wall_materials", "wall")] {
+            let material = &mut case[kind][name];
+            match self {
+                Model::Linear => {}
+                Model::Hertz => {
+                    material["normal_model"] =
+                        serde_json::json!({"type": "hertz", "youngs_modulus": 5e6, "poisson_ratio": 0.3});
+                    material.as_object_mut().unwrap().remove("tangential_stiffness_ratio");
+                }
+                Model::LinearRolling => {
+                    material["rolling_friction"] = ROLLING_FRICTION.into();
+                    material["rolling_damping"] = ROLLING_DAMPING.into();
+                }
             }
         }
         settle_world(&serde_json::to_string(&case).unwrap()).unwrap()
@@ -130,26 +131,34 @@ fn centres(state: &SimState) -> Vec<Vec3> {
     state.particles.position.iter().map(|x| x.truncate()).collect()
 }
 
-/// LIGGGHTS' thermo rows for `model`, after checking that its stored input is the one this start
-/// generates.
+/// LIGGGHTS' thermo rows for `model`, from its output for the input this start generates.
 fn reference(model: Model, state: &SimState) -> Vec<BulkState> {
     let linear = liggghts_input(SIZE, STEPS, 1, THERMO_EVERY, Some(&centres(state))).unwrap();
-    let output = model.liggghts_output();
-    if linear != std::fs::read_to_string(INPUT).unwrap() {
+    let rows = stored_reference(&linear, INPUT, &model.liggghts_input(&linear), model.liggghts_output());
+    assert_eq!(rows.len() as u64, STEPS / THERMO_EVERY + 1, "{}", model.liggghts_output());
+    rows
+}
+
+/// LIGGGHTS' thermo rows in `output`, after checking that the stored input at `input` is
+/// `generated`, the one the test's start gives. LIGGGHTS ran `ran`: the stored input, or one
+/// derived from it. When the start no longer gives the stored input, both are written out with
+/// how to regenerate the reference.
+fn stored_reference(generated: &str, input: &str, ran: &str, output: &str) -> Vec<BulkState> {
+    if generated != std::fs::read_to_string(input).unwrap() {
         let dir = Path::new(env!("CARGO_TARGET_TMPDIR"));
-        let (fresh, input) = (dir.join("liggghts_jittered_settle.in"), dir.join(format!("liggghts_{model:?}.in")));
-        std::fs::write(&fresh, &linear).unwrap();
-        std::fs::write(&input, model.liggghts_input(&linear)).unwrap();
+        let fresh = dir.join(Path::new(input).file_name().unwrap());
+        let run = dir.join(Path::new(output).with_extension("in").file_name().unwrap());
+        std::fs::write(&fresh, generated).unwrap();
+        std::fs::write(&run, ran).unwrap();
         panic!(
-            "the start no longer gives {INPUT}; if that is meant, regenerate the references: cp {} {INPUT}, then \
-             liggghts -in {} -log none -echo none > {output}, and the same for the other models",
+            "the start no longer gives {input}; if that is meant, regenerate the reference: cp {} {input}, then \
+             (from the repository root) liggghts -in {} -log none -echo none > {output}, and so for every \
+             reference made from {input}",
             fresh.display(),
-            input.display()
+            run.display()
         );
     }
-    let rows = liggghts_thermo(&std::fs::read_to_string(output).unwrap()).unwrap();
-    assert_eq!(rows.len() as u64, STEPS / THERMO_EVERY + 1, "{output}");
-    rows
+    liggghts_thermo(&std::fs::read_to_string(output).unwrap()).unwrap()
 }
 
 /// Runs the CPU stepper from `state` for `steps` steps and reads it as LIGGGHTS' thermo does:
@@ -285,17 +294,9 @@ fn orifice_discharge_matches_liggghts() {
     assert_eq!(state.particles.len(), 2535);
     jitter(&world, &mut state);
     let input = orifice_input(&centres(&state));
-    if input != std::fs::read_to_string(ORIFICE_INPUT).unwrap() {
-        let fresh = Path::new(env!("CARGO_TARGET_TMPDIR")).join("liggghts_orifice.in");
-        std::fs::write(&fresh, &input).unwrap();
-        panic!(
-            "the start no longer gives {ORIFICE_INPUT}; if that is meant, regenerate the reference: cp {} \
-             {ORIFICE_INPUT} && liggghts -in {ORIFICE_INPUT} -log none -echo none > {ORIFICE_OUTPUT}",
-            fresh.display()
-        );
-    }
-    let reference = liggghts_thermo(&std::fs::read_to_string(ORIFICE_OUTPUT).unwrap()).unwrap();
+    let reference = stored_reference(&input, ORIFICE_INPUT, &input, ORIFICE_OUTPUT);
     assert_eq!(reference.len() as u64, ORIFICE_STEPS / ORIFICE_THERMO_EVERY + 1);
+    let steady_seconds = (ORIFICE_STEPS - STEADY_FROM) as f64 * world.params.dt as f64;
     let ours = run(world, state, ORIFICE_STEPS, ORIFICE_THERMO_EVERY);
     println!("step, beads discharged granflow / LIGGGHTS, centre z granflow / LIGGGHTS [mm]");
     let n = reference[0].particles;
@@ -324,7 +325,7 @@ fn orifice_discharge_matches_liggghts() {
     // starts of seeds 8 and 9: +1.6 %, +2.8 %). Friction 0.3 instead of 0.5 raises granflow's by
     // only 4.4 %: this checks the mesh floor, its orifice edges and the outflow, not friction.
     let steady = (STEADY_FROM / ORIFICE_THERMO_EVERY) as usize;
-    let rate = |rows: &[BulkState]| (out(&rows[rows.len() - 1]) - out(&rows[steady])) / 0.3;
+    let rate = |rows: &[BulkState]| (out(&rows[rows.len() - 1]) - out(&rows[steady])) / steady_seconds;
     let (ours_rate, theirs) = (rate(&ours), rate(&reference));
     assert!((ours_rate / theirs - 1.0).abs() < 0.1, "{ours_rate} beads/s against LIGGGHTS' {theirs}");
 }
