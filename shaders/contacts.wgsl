@@ -142,9 +142,9 @@ fn wall_contact_radius(prim: WallPrimitive, radius: f32) -> f32 {
     if prim.kind == PRIMITIVE_CYLINDER {
         let cylinder = prim.c.x;
         if prim.c.y > 0.5 {
-            return radius * cylinder / (cylinder - radius);
+            return radius * sqrt(cylinder / (cylinder - radius));
         }
-        return radius * cylinder / (cylinder + radius);
+        return radius * sqrt(cylinder / (cylinder + radius));
     }
     return radius;
 }

@@ -577,6 +577,27 @@ fn moisture_fields_are_checked() {
         "is given for a wall material",
         "walls carry no liquid",
     );
+    for (field, value) in
+        [("surface_tension", json!(0.05)), ("viscosity", json!(1e-3)), ("bridge_force_law", json!("toroidal"))]
+    {
+        let mut moisture = json!({ "contact_angle_deg": 30.0 });
+        moisture[field] = value;
+        expect_rejected(
+            &format!("liquid_{field}_on_a_wall"),
+            with(base_case(), "/wall_materials/steel/moisture", moisture),
+            &format!("field `wall_materials.steel.moisture.{field}`"),
+            "is given for a wall material",
+            "give it in the particle material's moisture",
+        );
+    }
+    expect_accepted(
+        "wall_wettability",
+        with(
+            base_case(),
+            "/wall_materials/steel/moisture",
+            json!({ "contact_angle_deg": 30.0, "asperity_height": 1e-5 }),
+        ),
+    );
     expect_rejected(
         "particle_contact_angle_not_wetting",
         wet(json!({ "water_content_wt_pct": 5.0, "contact_angle_deg": 95.0 })),
@@ -714,6 +735,28 @@ fn wall_naming_an_unknown_wall_material() {
         "`glass` is not defined in `wall_materials`",
         "use one of the names under `wall_materials`: `steel`",
     );
+}
+
+#[test]
+fn plane_orientation_fields() {
+    expect_rejected(
+        "length_direction_of_an_infinite_plane",
+        with(base_case(), "/walls/0/shape/length_direction", json!([1.0, 0.0, 0.0])),
+        "field `walls[0].shape.length_direction`",
+        "is given for an infinite plane (no `size`)",
+        "give `size` as well, or leave it out",
+    );
+    let mut bounded = with(base_case(), "/walls/0/shape/size", json!([0.1, 0.1]));
+    set(&mut bounded, "/walls/0/shape/length_direction", json!([0.0, 0.0, 1.0]));
+    expect_rejected(
+        "length_direction_along_the_normal",
+        bounded.clone(),
+        "field `walls[0].shape.length_direction`",
+        "is parallel to the normal",
+        "give a direction in the plane",
+    );
+    set(&mut bounded, "/walls/0/shape/length_direction", json!([1.0, 0.0, 0.0]));
+    expect_accepted("bounded_plane_with_a_length_direction", bounded);
 }
 
 // ---------------------------------------------------------------------------------------------

@@ -1,7 +1,8 @@
 //! A sphere on an incline with rolling resistance torque μ_r R F_n (tilted gravity on a floor):
 //! at rest when tan α <= μ_r; rolling without slip at a = 5/7 g (sin α - μ_r cos α) while
 //! tan α <= 3.5 μ - 2.5 μ_r; sliding at a = g (sin α - μ cos α) beyond. On a horizontal plate a
-//! sphere rolling at v0 stops after s = 7 v0² / (10 μ_r g). Each within 1 %.
+//! sphere rolling at v0 stops after s = 7 v0² / (10 μ_r g). Each within 1 %. The stopped sphere
+//! then rolls back by the elastic recoil of the EPSD spring, and no further (within 2 %).
 
 mod support;
 
@@ -14,6 +15,8 @@ const FRICTION: f64 = 0.3;
 const ROLLING: f64 = 0.1;
 const G: f64 = 9.81;
 const STIFFNESS: f64 = 1e5;
+/// η_r of the materials here, the case format's default.
+const DEFAULT_ROLLING_DAMPING: f64 = 0.3;
 
 fn mass() -> f64 {
     2500.0 * 4.0 / 3.0 * std::f64::consts::PI * (RADIUS as f64).powi(3)
@@ -99,9 +102,11 @@ fn rolling_sphere_stops_at_the_predicted_distance() {
     s.state_mut().particles.angular_velocity[0] = Vec3::new(0.0, v0 / RADIUS, 0.0).extend(0.0);
     let dt = world.timing.dt;
     let mut t = 0.0;
+    let mut farthest = 0.0f32;
     while t < 0.6 {
         step(&mut s, 1);
         t += dt;
+        farthest = farthest.max(s.state().particles.position[0].x);
     }
     let p = &s.state().particles;
     let distance = p.position[0].x as f64;
@@ -113,4 +118,17 @@ fn rolling_sphere_stops_at_the_predicted_distance() {
     );
     assert!(rel(distance, expected) < 0.01);
     assert!(p.velocity[0].x.abs() < 1e-4);
+    // Once stopped, the EPSD spring, wound to M_max = μ_r R F_n, gives its angle M_max / k_r back
+    // (k_r = 2.25 k_n μ_r² R²) as a damped oscillation of damping ratio η_r, whose first swing
+    // overshoots by exp(-π η_r / sqrt(1 - η_r²)): the sphere rolls back by R M_max / k_r times
+    // (1 + overshoot), and no further.
+    let overshoot =
+        (-std::f64::consts::PI * DEFAULT_ROLLING_DAMPING / (1.0 - DEFAULT_ROLLING_DAMPING.powi(2)).sqrt()).exp();
+    let recoil = mass() * G / (2.25 * STIFFNESS * ROLLING) * (1.0 + overshoot);
+    let rolled_back = (farthest - p.position[0].x) as f64;
+    println!(
+        "rolled back {rolled_back:.4e} m after stopping, EPSD recoil {recoil:.4e} m ({:+.2} %)",
+        (rolled_back / recoil - 1.0) * 100.0
+    );
+    assert!(rel(rolled_back, recoil) < 0.02);
 }

@@ -73,13 +73,14 @@ fn belt_brings_a_resting_particle_to_belt_speed() {
 fn drum_carries_a_particle_at_its_surface_speed() {
     // A drum of radius 50 mm about y turning at 0.2 m/s surface speed: the sphere is lifted until
     // it rolls on the spot at the angle where the rolling torque holds it,
-    // tan θ = μ_r R_r / r with R_r = r R_c / (R_c - r) for the concave surface.
+    // tan θ = μ_r R_r / r with R_r = r sqrt(R_c / (R_c - r)) for the concave surface (physics.md,
+    // section 7).
     let (drum, surface_speed, rolling) = (0.05f64, 0.2f64, 0.1f64);
     let walls = json!([{"name": "drum", "material": "w", "shape": {"type": "cylinder", "axis_start": [0, -0.05, 0],
         "axis_end": [0, 0.05, 0], "radius": drum, "surface_speed": surface_speed, "contact": "inside"}}]);
     let world = world(&base_case(linear_material(1e5, 0.5, 0.6, rolling), [0.0, 0.0, -9.81], walls, 0.02));
     let r = RADIUS as f64;
-    let expected = (rolling * drum / (drum - r)).atan();
+    let expected = (rolling * (drum / (drum - r)).sqrt()).atan();
     // Start at the equilibrium angle, spinning so its surface moves with the drum's
     // (ω_p r = ω_d R_c); the contact springs build up within microseconds and it must stay there.
     let (sin, cos) = (expected.sin() as f32, expected.cos() as f32);

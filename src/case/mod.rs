@@ -128,7 +128,7 @@ pub struct Material {
     #[serde(default)]
     pub density: Option<f64>,
     pub normal_model: NormalModel,
-    /// k_t / k_n. Default: 2/7 (linear), Mindlin's 2(1-ν)/(2-ν) (Hertz).
+    /// k_t / k_n (Hertz: S_t / S_n). Default: 2/7 (linear), Mindlin's 4 G*/E* of the pair (Hertz).
     #[serde(default)]
     pub tangential_stiffness_ratio: Option<f64>,
     pub restitution: f64,

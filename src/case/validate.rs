@@ -155,6 +155,22 @@ impl Checker<'_> {
                 }
                 _ => {}
             }
+            if !particle {
+                // The liquid is the particles': a wall's moisture is its wettability only.
+                let liquid_fields = [
+                    ("surface_tension", w.surface_tension != default_surface_tension()),
+                    ("viscosity", w.viscosity != 0.0),
+                    ("bridge_force_law", w.bridge_force_law != BridgeForceLaw::default()),
+                ];
+                if let Some((name, _)) = liquid_fields.iter().find(|(_, given)| *given) {
+                    return Err(self.fail(
+                        &format!("{f}.{name}"),
+                        "is given for a wall material",
+                        "the liquid of a bridge is the particles': give it in the particle material's moisture, and on \
+                         a wall only contact_angle_deg and asperity_height",
+                    ));
+                }
+            }
             self.positive(&format!("{f}.surface_tension"), w.surface_tension, "N/m")?;
             self.non_negative(&format!("{f}.viscosity"), w.viscosity)?;
             self.non_negative(&format!("{f}.asperity_height"), w.asperity_height)?;
@@ -444,12 +460,19 @@ pub fn validate(case: &Case, file: &str) -> Result<(), InputError> {
                 c.transform(&format!("{f}.shape.transform"), transform)?;
                 c.finite_vec(&format!("{f}.shape.surface_velocity"), surface_velocity)?;
             }
-            WallShape::Plane { normal, size, .. } => {
+            WallShape::Plane { normal, size, length_direction, .. } => {
                 if normal.iter().map(|x| x * x).sum::<f64>() <= 0.0 {
                     return Err(c.fail(
                         &format!("{f}.shape.normal"),
                         "is the zero vector",
                         "give the direction the plane faces, e.g. [0, 0, 1]",
+                    ));
+                }
+                if length_direction.is_some() && size.is_none() {
+                    return Err(c.fail(
+                        &format!("{f}.shape.length_direction"),
+                        "is given for an infinite plane (no `size`)",
+                        "it orients a bounded rectangle: give `size` as well, or leave it out",
                     ));
                 }
                 if let Some([l, w]) = size {

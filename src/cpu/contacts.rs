@@ -260,13 +260,15 @@ impl WallCandidate {
 /// Candidates one particle keeps before de-duplication (the nearest ones).
 pub const MAX_WALL_CANDIDATES: usize = 16;
 
-/// Effective radius of a wall contact: the sphere's, or for a cylinder R* = r R_c / (R_c ± r)
-/// (outside: +, inside: -, the concave surface conforms).
+/// Effective radius of a wall contact: the sphere's, or for a cylinder the equivalent radius of
+/// the elliptical Hertz contact, the geometric mean of the relative radii of curvature across the
+/// axis, r R_c / (R_c ± r) (outside: +, inside: -, the concave surface conforms), and along it, r:
+/// R* = r sqrt(R_c / (R_c ± r)) (Johnson 1985, section 4.2).
 fn wall_contact_radius(prim: &WallPrimitive, radius: f32) -> f32 {
     if prim.kind == PRIMITIVE_CYLINDER {
         let cylinder = prim.c[0];
         let inside = prim.c[1] > 0.5;
-        radius * cylinder / if inside { cylinder - radius } else { cylinder + radius }
+        radius * (cylinder / if inside { cylinder - radius } else { cylinder + radius }).sqrt()
     } else {
         radius
     }

@@ -118,7 +118,9 @@ pub struct RollingContact {
 /// an incremental spring M_k += -k_r ω_roll dt with k_r = 2.25 S_n μ_r² R_r² (Iwashita & Oda 1998),
 /// capped at μ_r R_r F_n (a constant torque opposing rolling while it is mobilised), plus a
 /// viscous part C_r = 2 η_r sqrt(I_r k_r) below the cap. Because the torque is elastic below the
-/// cap it holds a sphere at rest and never drives a rotation backwards through zero.
+/// cap it holds a sphere at rest, and a sphere it stops recoils only by the spring's stored
+/// angle, at most M_max / k_r, damped by C_r, where a constant opposing torque would flip the
+/// spin's sign every step.
 /// `rolling_inertia` gives I_r, called only for that viscous part (most contacts have no rolling
 /// friction: its two sphere inertias and a division were 3 % of a dry contact's instructions).
 #[allow(clippy::too_many_arguments)]

@@ -209,7 +209,6 @@ pub fn build(walls: &[Wall], ctx: &WallContext, warnings: &mut Vec<String>) -> R
     for (index, wall) in walls.iter().enumerate() {
         let wall_id = index as u32;
         let material = (ctx.wall_material_index)(&wall.material);
-        let field = format!("{}: field `walls[{index}]`", ctx.file);
         let mut display = Vec::new();
         match &wall.shape {
             WallShape::Stl { file, transform, surface_velocity } => {
@@ -250,7 +249,7 @@ pub fn build(walls: &[Wall], ctx: &WallContext, warnings: &mut Vec<String>) -> R
                         let u = (dir - n * dir.dot(n)).normalize_or_zero();
                         if u == Vec3::ZERO {
                             return Err(InputError::new(
-                                format!("{field}.shape.length_direction"),
+                                format!("{}: field `walls[{index}].shape.length_direction`", ctx.file),
                                 "is parallel to the normal",
                                 "give a direction in the plane",
                             ));
