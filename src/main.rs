@@ -74,7 +74,7 @@ fn check(case: &Path) -> Result<()> {
     println!("case {} is valid", case.display());
     println!("time step        {:.4e} s ({})", t.dt, t.dt_reason);
     println!("critical time    {:.4e} s ({:.1} steps per critical time)", t.critical_time, t.critical_time / t.dt);
-    println!("steps            {:.0} to t = {} s", (t.end_time / t.dt).ceil(), t.end_time);
+    println!("steps            {} to t = {} s", t.steps_between(0.0, t.end_time), t.end_time);
     let g = &world.grid;
     println!(
         "grid             {} x {} x {} cells of {:.4e} m ({} cells, {:.1} MiB)",

@@ -167,9 +167,45 @@ fn write_frame(dir: &Path, frame: u64, state: &SimState) -> Result<String> {
         vectors: vec![("velocity", &velocity), ("angular_velocity", &omega)],
         integers: vec![("material", &p.material), ("id", &p.id)],
     };
-    let name = format!("particles_{frame:06}.vtp");
-    write_points_vtp(&dir.join("vtk").join(&name), &cloud)?;
-    Ok(format!("vtk/{name}"))
+    let name = frame_name(frame);
+    write_points_vtp(&dir.join(&name), &cloud)?;
+    Ok(name)
+}
+
+/// Frame `frame`'s file, relative to the run directory.
+fn frame_name(frame: u64) -> String {
+    format!("vtk/particles_{frame:06}.vtp")
+}
+
+/// Removes what a run killed after its last checkpoint left in `out_dir` beyond it: the frames
+/// from `frames` on (the resumed run writes its own) and the temporary files of interrupted
+/// atomic writes.
+fn remove_beyond_checkpoint(out_dir: &Path, frames: u64) -> Result<()> {
+    for dir in [out_dir.to_path_buf(), out_dir.join("vtk")] {
+        if dir.is_dir() {
+            crate::output::atomic::remove_stale_temp_files(&dir)?;
+        }
+    }
+    let mut frame = frames;
+    while out_dir.join(frame_name(frame)).exists() {
+        std::fs::remove_file(out_dir.join(frame_name(frame)))
+            .with_context(|| format!("cannot remove the stale frame {}", frame_name(frame)))?;
+        frame += 1;
+    }
+    Ok(())
+}
+
+/// Writes the checkpoint of `state`, with the totals recorded so far.
+fn save_checkpoint(
+    out_dir: &Path,
+    world: &World,
+    state: &SimState,
+    progress: &mut Progress,
+    totals: &Totals,
+) -> Result<()> {
+    progress.totals = totals.clone();
+    checkpoint::write(&out_dir.join(CHECKPOINT), state, world.contact_slots(), world.wall_slots(), progress)?;
+    Ok(())
 }
 
 fn write_walls(dir: &Path, world: &World) -> Result<()> {
@@ -199,6 +235,7 @@ pub fn run_case(case_path: &Path, out_dir: &Path, opts: &RunOptions) -> Result<R
             let _ = std::fs::remove_file(out_dir.join(file));
         }
         let _ = std::fs::remove_dir_all(out_dir.join("vtk"));
+        remove_beyond_checkpoint(out_dir, 0)?;
     }
     std::fs::create_dir_all(out_dir.join("vtk")).with_context(|| format!("cannot create {}", out_dir.display()))?;
     let text = std::fs::read(case_path)?;
@@ -228,6 +265,15 @@ pub fn resume(out_dir: &Path, opts: &RunOptions) -> Result<RunSummary> {
     crate::case::validate(&case, &file)?;
     let world = crate::world::build(case, &record.case_dir, &file)?;
     let (state, progress) = checkpoint::read(&out_dir.join(CHECKPOINT), world.contact_slots(), world.wall_slots())?;
+    if let Some(until) = opts.until.filter(|&until| until < state.time - 0.5 * world.timing.dt) {
+        bail!(
+            "{} is at t = {:.6} s (its last checkpoint), later than --until {until} s: a run cannot go back; give a \
+             later --until, or run the case again into a new directory",
+            out_dir.display(),
+            state.time
+        );
+    }
+    remove_beyond_checkpoint(out_dir, progress.frame_times.len() as u64)?;
     // Keep the time-series rows up to the checkpoint; later ones are recomputed.
     let rows = read_rows_until(&out_dir.join("timeseries.csv"), &time_series_header(&world), state.time)?;
     drive(Arc::new(world), state, progress, out_dir, opts, rows)
@@ -280,21 +326,18 @@ fn drive(
     }
     let header = time_series_header(&world);
     let header_refs: Vec<&str> = header.iter().map(String::as_str).collect();
-    let mut series = TimeSeriesCsv::create(out_dir.join("timeseries.csv"), &header_refs)?;
-    for row in &rows {
-        series.push_row(row)?;
-    }
+    let mut series = TimeSeriesCsv::create(out_dir.join("timeseries.csv"), &header_refs, &rows)?;
     if world.case.output.vtk {
         write_walls(out_dir, &world)?;
     }
     let mut pvd = PvdSeries::new();
     for (f, t) in progress.frame_times.iter().enumerate() {
-        pvd.push(*t, format!("vtk/particles_{f:06}.vtp"));
+        pvd.push(*t, frame_name(f as u64));
     }
 
     let end = opts.until.unwrap_or(world.timing.end_time).min(world.timing.end_time);
     let dt = world.timing.dt;
-    let total_steps = ((end - stepper.state().time) / dt).ceil().max(0.0) as u64;
+    let total_steps = world.timing.steps_between(stepper.state().time, end);
     let bar = if opts.progress {
         let bar = indicatif::ProgressBar::new(total_steps);
         bar.set_style(
@@ -356,7 +399,10 @@ fn drive(
     let next_output = |p: &Progress| p.frame_times.len() as f64 * world.timing.output_interval - 0.5 * dt;
     if progress.frame_times.is_empty() {
         output(stepper.as_mut(), &mut totals, &mut progress, &mut series, &mut pvd)?;
+        // A checkpoint at the start too: a run stopped before its first interval can be resumed.
+        save_checkpoint(out_dir, &world, stepper.state(), &mut progress, &totals)?;
     }
+    log.flush()?;
     // In the loop the stepper is asked only for its clock: a GPU stepper synchronises with the
     // host just for outputs and checkpoints.
     while stepper.clock().time < end - 0.5 * dt {
@@ -392,14 +438,7 @@ fn drive(
             }
         }
         if time >= next_checkpoint - 0.5 * dt {
-            progress.totals = totals.clone();
-            checkpoint::write(
-                &out_dir.join(CHECKPOINT),
-                stepper.state(),
-                world.contact_slots(),
-                world.wall_slots(),
-                &progress,
-            )?;
+            save_checkpoint(out_dir, &world, stepper.state(), &mut progress, &totals)?;
             next_checkpoint += world.timing.checkpoint_interval;
         }
         bar.inc(1);
@@ -412,14 +451,7 @@ fn drive(
     if let Some(blowup) = stepper.take_stop() {
         return Err(stopped(&mut log, out_dir, &blowup));
     }
-    progress.totals = totals.clone();
-    checkpoint::write(
-        &out_dir.join(CHECKPOINT),
-        stepper.state(),
-        world.contact_slots(),
-        world.wall_slots(),
-        &progress,
-    )?;
+    save_checkpoint(out_dir, &world, stepper.state(), &mut progress, &totals)?;
     let wall_seconds = started.elapsed().as_secs_f64();
     let backend = stepper.describe();
     let s = stepper.state();

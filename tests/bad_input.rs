@@ -926,18 +926,22 @@ fn blow_up(s: &Scratch, case: &Value) -> (String, f64) {
 fn blow_up_keeps_the_earlier_checkpoint() {
     let s = Scratch::new("blow_up_keeps_the_earlier_checkpoint");
     let (stderr, time) = blow_up(&s, &soft_case(0.01));
-    let bytes = std::fs::read(s.out().join("checkpoint.bin")).unwrap_or_else(|e| {
-        panic!("no checkpoint.bin after a blow-up at t = {time} s with checkpoints every 0.01 s: {e}\n{stderr}")
-    });
-    assert!(bytes.len() > 16);
-    assert_eq!(&bytes[..8], b"GFCKPT2\n", "not a granflow checkpoint");
-    let header_len = u64::from_le_bytes(bytes[8..16].try_into().unwrap()) as usize;
-    let header: Value = serde_json::from_slice(&bytes[16..16 + header_len]).expect("the checkpoint header is JSON");
-    let saved = header["time"].as_f64().expect("a time in the checkpoint header");
+    let saved = checkpoint_time(&s, &stderr);
     assert!(
         saved > 0.0 && saved < time,
         "the checkpoint (t = {saved} s) is not from before the blow-up (t = {time} s)"
     );
+}
+
+/// The simulated time of the checkpoint in `s`'s run directory (`stderr`: the run's, for failures).
+fn checkpoint_time(s: &Scratch, stderr: &str) -> f64 {
+    let bytes = std::fs::read(s.out().join("checkpoint.bin"))
+        .unwrap_or_else(|e| panic!("no checkpoint.bin after the blow-up: {e}\n{stderr}"));
+    assert!(bytes.len() > 16);
+    assert_eq!(&bytes[..8], b"GFCKPT2\n", "not a granflow checkpoint");
+    let header_len = u64::from_le_bytes(bytes[8..16].try_into().unwrap()) as usize;
+    let header: Value = serde_json::from_slice(&bytes[16..16 + header_len]).expect("the checkpoint header is JSON");
+    header["time"].as_f64().expect("a time in the checkpoint header")
 }
 
 /// A checkpoint of an older state layout (format 1 had 48-byte contact slots) is refused by name,
@@ -960,13 +964,11 @@ fn resume_refuses_a_checkpoint_of_another_format() {
 }
 
 #[test]
-fn blow_up_before_any_checkpoint_leaves_none() {
-    let s = Scratch::new("blow_up_before_any_checkpoint_leaves_none");
-    let (stderr, _) = blow_up(&s, &soft_case(10.0));
-    assert!(
-        !s.out().join("checkpoint.bin").exists(),
-        "a checkpoint was written although none was due before the blow-up:\n{stderr}"
-    );
+fn blow_up_before_the_first_interval_keeps_the_start() {
+    let s = Scratch::new("blow_up_before_the_first_interval_keeps_the_start");
+    let (stderr, time) = blow_up(&s, &soft_case(10.0));
+    assert!(time > 0.0);
+    assert_eq!(checkpoint_time(&s, &stderr), 0.0, "only the checkpoint of the start was due before the blow-up");
 }
 
 /// The advised dt is printed rounded: rounded to nearest it could land just above the limit and

@@ -107,6 +107,25 @@ fn inflow_rate_outflow_and_outputs() {
 /// those since the last one, the warnings add up to the run's total, which the summary warning
 /// and the time series' last row give too.
 #[test]
+fn check_announces_the_steps_the_run_takes() {
+    // end_time / dt = 1724.14: the run stops at the step nearest to 0.05 s, its 1724th.
+    let dir = scratch("steps");
+    let mut case = flow_case(0.2, 0.03);
+    case["time"]["time_step"] = json!(2.9e-5);
+    case["time"]["end_time"] = json!(0.05);
+    let case = write_case(&dir, &case);
+    let (ok, check, e) = granflow(&["check", case.to_str().unwrap()]);
+    assert!(ok, "{e}");
+    assert!(check.contains("steps            1724 to t = 0.05 s"), "{check}");
+    let out = dir.join("out");
+    let (ok, stdout, e) =
+        granflow(&["run", case.to_str().unwrap(), "--out", out.to_str().unwrap(), "--backend", "cpu"]);
+    assert!(ok, "{e}");
+    assert!(stdout.contains("done: 1724 steps to t = 0.0500 s"), "{stdout}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn slot_overflows_are_reported_at_every_output() {
     let dir = scratch("slots");
     let mut case = flow_case(0.2, 0.03);
@@ -182,33 +201,51 @@ fn resume_continues_to_the_same_state() {
     let dir = scratch("resume");
     let case = write_case(&dir, &flow_case(0.2, 0.03));
     let (straight, split) = (dir.join("straight"), dir.join("split"));
-    let (ok, _, e) = granflow(&[
-        "run",
-        case.to_str().unwrap(),
-        "--out",
-        straight.to_str().unwrap(),
-        "--until",
-        "0.3",
-        "--backend",
-        "cpu",
-    ]);
+    let run = |out: &Path, until: &str| {
+        granflow(&["run", case.to_str().unwrap(), "--out", out.to_str().unwrap(), "--until", until, "--backend", "cpu"])
+    };
+    let resume =
+        |until: &str| granflow(&["run", "--resume", split.to_str().unwrap(), "--until", until, "--backend", "cpu"]);
+    let (ok, _, e) = run(&straight, "0.3");
     assert!(ok, "{e}");
-    let (ok, _, e) = granflow(&[
-        "run",
-        case.to_str().unwrap(),
-        "--out",
-        split.to_str().unwrap(),
-        "--until",
-        "0.15",
-        "--backend",
-        "cpu",
-    ]);
+    // Stopped and resumed between outputs, once without reaching the next output (the time series
+    // must keep its rows), each checkpoint's time read back exactly.
+    let (ok, _, e) = run(&split, "0.13");
     assert!(ok, "{e}");
-    let (ok, _, e) = granflow(&["run", "--resume", split.to_str().unwrap(), "--until", "0.3", "--backend", "cpu"]);
+    for until in ["0.131", "0.22"] {
+        let (ok, _, e) = resume(until);
+        assert!(ok, "{e}");
+    }
+    // A run killed after its checkpoint (t = 0.22 s, frames 0-4) leaves the frames it wrote beyond
+    // it and the temporary files of interrupted writes: the resume removes them.
+    let stale = [
+        "vtk/particles_000005.vtp",
+        "vtk/particles_000006.vtp",
+        ".checkpoint.bin.tmp-4242",
+        "vtk/.particles_000005.vtp.tmp-4242",
+    ];
+    for file in stale {
+        std::fs::write(split.join(file), "stale").unwrap();
+    }
+    let (ok, _, e) = resume("0.23");
     assert!(ok, "{e}");
-    let a = std::fs::read_to_string(straight.join("timeseries.csv")).unwrap();
-    let b = std::fs::read_to_string(split.join("timeseries.csv")).unwrap();
-    assert!(a == b, "the resumed time series differs from the uninterrupted one:\n{a}\n{b}");
+    for file in stale {
+        assert!(!split.join(file).exists(), "{file} survived the resume");
+    }
+    // A run cannot go back: an --until before the checkpoint is refused and changes nothing.
+    let files = ["timeseries.csv", "checkpoint.bin", "log.txt", "particles.pvd"];
+    let before: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(split.join(f)).unwrap()).collect();
+    let (ok, _, stderr) = resume("0.1");
+    assert!(!ok && stderr.contains("later than --until 0.1 s: a run cannot go back"), "{stderr}");
+    let after: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(split.join(f)).unwrap()).collect();
+    assert!(before == after, "a refused resume changed the run's files");
+    let (ok, _, e) = resume("0.3");
+    assert!(ok, "{e}");
+    for file in ["timeseries.csv", "particles.pvd"] {
+        let a = std::fs::read_to_string(straight.join(file)).unwrap();
+        let b = std::fs::read_to_string(split.join(file)).unwrap();
+        assert!(a == b, "the resumed {file} differs from the uninterrupted one:\n{a}\n{b}");
+    }
     // The last frame holds every particle's position, velocity and spin: bit for bit the same.
     let frame = "vtk/particles_000006.vtp";
     assert!(

@@ -40,8 +40,30 @@ fn temp_path_for(path: &Path) -> io::Result<PathBuf> {
         .ok_or_else(|| error_naming_path(io::Error::new(io::ErrorKind::InvalidInput, "not a file path"), path))?;
     let mut temp_name = OsString::from(".");
     temp_name.push(file_name);
-    temp_name.push(format!(".tmp-{}", std::process::id()));
+    temp_name.push(format!("{TEMP_MARK}{}", std::process::id()));
     Ok(path.with_file_name(temp_name))
+}
+
+const TEMP_MARK: &str = ".tmp-";
+
+/// Removes the temporary files (`temp_path_for`) that writes into `dir` left behind when their
+/// process was killed mid-write; returns how many. Call it only where no other process is writing.
+pub fn remove_stale_temp_files(dir: &Path) -> io::Result<usize> {
+    let mut removed = 0;
+    for entry in fs::read_dir(dir)? {
+        let path = entry?.path();
+        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+        let is_temp = name.starts_with('.')
+            && name
+                .rsplit_once(TEMP_MARK)
+                .is_some_and(|(_, pid)| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()));
+        if is_temp && path.is_file() {
+            fs::remove_file(&path)
+                .map_err(|error| io::Error::new(error.kind(), format!("removing {}: {error}", path.display())))?;
+            removed += 1;
+        }
+    }
+    Ok(removed)
 }
 
 fn write_then_rename(
@@ -85,6 +107,17 @@ mod tests {
         write_atomic(&path, b"second").unwrap();
         assert_eq!(fs::read(&path).unwrap(), b"second");
         assert_eq!(file_names_in(&dir), ["state.txt"]);
+    }
+
+    #[test]
+    fn stale_temp_files_and_only_those_are_removed() {
+        let dir = fresh_test_dir("atomic_stale_temp");
+        let names = [".checkpoint.bin.tmp-28871", ".hidden", "data.tmp-1", ".x.tmp-abc", ".y.tmp-", "state.txt"];
+        for name in names {
+            fs::write(dir.join(name), b"x").unwrap();
+        }
+        assert_eq!(remove_stale_temp_files(&dir).unwrap(), 1);
+        assert_eq!(file_names_in(&dir), [".hidden", ".x.tmp-abc", ".y.tmp-", "data.tmp-1", "state.txt"]);
     }
 
     #[test]

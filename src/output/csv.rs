@@ -24,13 +24,18 @@ pub struct TimeSeriesCsv {
 }
 
 impl TimeSeriesCsv {
-    /// Starts a table and writes the header-only file immediately, so that a bad path or column name
-    /// fails at setup rather than at the first output.
-    pub fn create(path: impl Into<PathBuf>, header: &[&str]) -> io::Result<Self> {
+    /// Starts a table with `rows` (those a resumed run keeps; none for a new one) and writes the
+    /// file immediately, so that a bad path or column name fails at setup rather than at the first
+    /// output, and the kept rows are never missing from the file.
+    pub fn create(path: impl Into<PathBuf>, header: &[&str], rows: &[Vec<f64>]) -> io::Result<Self> {
         let path = path.into();
         let text = header_line(&path, header)?;
-        write_atomic(&path, text.as_bytes())?;
-        Ok(Self { path, column_count: header.len(), text })
+        let mut series = Self { path, column_count: header.len(), text };
+        for row in rows {
+            series.push_row(row)?;
+        }
+        series.flush()?;
+        Ok(series)
     }
 
     /// Appends a row in memory; it reaches the file at the next [`flush`](Self::flush).
@@ -159,7 +164,7 @@ mod tests {
     fn time_series_file_holds_header_then_all_flushed_rows() {
         let dir = fresh_test_dir("csv_time_series");
         let path = dir.join("energy.csv");
-        let mut series = TimeSeriesCsv::create(&path, &["time_s", "kinetic_energy_J"]).unwrap();
+        let mut series = TimeSeriesCsv::create(&path, &["time_s", "kinetic_energy_J"], &[]).unwrap();
         assert_eq!(fs::read_to_string(&path).unwrap(), "time_s,kinetic_energy_J\n");
 
         let rows = vec![vec![0.0, 0.0], vec![1e-4, f64::from(3.3e-9f32)], vec![0.0002, 12345.678]];
@@ -180,7 +185,7 @@ mod tests {
     fn row_of_wrong_length_is_rejected_and_not_written() {
         let dir = fresh_test_dir("csv_wrong_row_length");
         let path = dir.join("series.csv");
-        let mut series = TimeSeriesCsv::create(&path, &["time_s", "force_N"]).unwrap();
+        let mut series = TimeSeriesCsv::create(&path, &["time_s", "force_N"], &[]).unwrap();
 
         let error = series.push_row(&[1.0, 2.0, 3.0]).unwrap_err();
         assert_eq!(error.kind(), io::ErrorKind::InvalidInput);
@@ -195,7 +200,7 @@ mod tests {
     fn column_names_that_need_quoting_are_rejected() {
         let dir = fresh_test_dir("csv_bad_header");
         for header in [&["time_s", "a,b"][..], &["x\"y"], &["line\nbreak"], &[""], &[]] {
-            let error = TimeSeriesCsv::create(dir.join("bad.csv"), header).unwrap_err();
+            let error = TimeSeriesCsv::create(dir.join("bad.csv"), header, &[]).unwrap_err();
             assert_eq!(error.kind(), io::ErrorKind::InvalidInput, "{header:?}");
         }
         assert!(fs::read_dir(&dir).unwrap().next().is_none());

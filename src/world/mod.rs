@@ -80,6 +80,14 @@ pub struct Timing {
     pub checkpoint_interval: f64,
 }
 
+impl Timing {
+    /// Steps a run takes from time `from` to `to`: it stops at the step nearest to `to`, the first
+    /// that reaches `to - dt / 2` (`run::drive`).
+    pub fn steps_between(&self, from: f64, to: f64) -> u64 {
+        ((to - from) / self.dt - 0.5).ceil().max(0.0) as u64
+    }
+}
+
 pub struct World {
     pub case: Case,
     pub case_dir: PathBuf,
