@@ -14,6 +14,24 @@ struct Cli {
     command: Command,
 }
 
+fn parse_until(text: &str) -> Result<f64, String> {
+    match text.parse::<f64>() {
+        Ok(t) if t.is_finite() && t >= 0.0 => Ok(t),
+        _ => Err(format!("`{text}` is not a simulated time: give seconds >= 0, e.g. 0.5")),
+    }
+}
+
+/// Threads beyond this only slow a run down (each waits for a core); far beyond, their stacks
+/// alone exhaust the memory.
+const MAX_THREADS: usize = 1024;
+
+fn parse_threads(text: &str) -> Result<usize, String> {
+    match text.parse::<usize>() {
+        Ok(n) if n <= MAX_THREADS => Ok(n),
+        _ => Err(format!("`{text}`: give a thread count from 1 to {MAX_THREADS}, or 0 for one a core")),
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// Run a case (or continue one with --resume DIR).
@@ -30,10 +48,10 @@ enum Command {
         #[arg(long, value_enum, default_value = "auto")]
         backend: Backend,
         /// Stop at this simulated time [s] (default: the case's end time).
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true, value_parser = parse_until)]
         until: Option<f64>,
         /// CPU threads (default: all cores).
-        #[arg(long, default_value_t = 0)]
+        #[arg(long, default_value_t = 0, value_parser = parse_threads)]
         threads: usize,
         /// Replace the outputs of an earlier run in --out.
         #[arg(long)]

@@ -221,7 +221,7 @@ fn write_walls(dir: &Path, world: &World) -> Result<()> {
 
 /// Runs a case into `out_dir`.
 pub fn run_case(case_path: &Path, out_dir: &Path, opts: &RunOptions) -> Result<RunSummary> {
-    let world = crate::world::load(case_path)?;
+    let world = Arc::new(crate::world::load(case_path)?);
     if out_dir.join(RUN_RECORD).exists() && !opts.overwrite {
         bail!(
             "{} already holds a run: choose another --out, continue it with --resume {}, or pass --overwrite",
@@ -229,6 +229,9 @@ pub fn run_case(case_path: &Path, out_dir: &Path, opts: &RunOptions) -> Result<R
             out_dir.display()
         );
     }
+    // The stepper before any file: one it cannot make (no adapter, a case past the GPU's loop
+    // budget) leaves the directory as it was.
+    let stepper = choose_stepper(world.clone(), initial_state(&world), opts)?;
     if out_dir.join(RUN_RECORD).exists() {
         // --overwrite: clear what an earlier run wrote, so no stale frame or checkpoint survives.
         for file in [CHECKPOINT, "timeseries.csv", "log.txt", "particles.pvd", RUN_RECORD] {
@@ -248,8 +251,7 @@ pub fn run_case(case_path: &Path, out_dir: &Path, opts: &RunOptions) -> Result<R
         version: env!("CARGO_PKG_VERSION").into(),
     };
     write_atomic(&out_dir.join(RUN_RECORD), &serde_json::to_vec_pretty(&record)?)?;
-    let state = initial_state(&world);
-    drive(Arc::new(world), state, Progress::default(), out_dir, opts, Vec::new())
+    drive(world, stepper, Progress::default(), out_dir, opts, Vec::new())
 }
 
 /// Continues the run in `out_dir` from its last checkpoint.
@@ -273,10 +275,12 @@ pub fn resume(out_dir: &Path, opts: &RunOptions) -> Result<RunSummary> {
             state.time
         );
     }
-    remove_beyond_checkpoint(out_dir, progress.frame_times.len() as u64)?;
     // Keep the time-series rows up to the checkpoint; later ones are recomputed.
     let rows = read_rows_until(&out_dir.join("timeseries.csv"), &time_series_header(&world), state.time)?;
-    drive(Arc::new(world), state, progress, out_dir, opts, rows)
+    let world = Arc::new(world);
+    let stepper = choose_stepper(world.clone(), state, opts)?;
+    remove_beyond_checkpoint(out_dir, progress.frame_times.len() as u64)?;
+    drive(world, stepper, progress, out_dir, opts, rows)
 }
 
 /// The rows of the time series at `path` up to `time`; an error if its columns are not `header`
@@ -304,9 +308,11 @@ fn read_rows_until(path: &Path, header: &[String], time: f64) -> Result<Vec<Vec<
     Ok(rows)
 }
 
+/// Runs `stepper` (with the line saying why it was chosen) on `world` to the end time or
+/// `--until`, writing the outputs into `out_dir`.
 fn drive(
     world: Arc<World>,
-    state: SimState,
+    (mut stepper, backend_line): (Box<dyn Stepper>, String),
     mut progress: Progress,
     out_dir: &Path,
     opts: &RunOptions,
@@ -316,7 +322,6 @@ fn drive(
         path: out_dir.join("log.txt"),
         text: std::fs::read_to_string(out_dir.join("log.txt")).unwrap_or_default(),
     };
-    let (mut stepper, backend_line) = choose_stepper(world.clone(), state, opts)?;
     eprintln!("{backend_line}");
     log.line(&format!("granflow {} — case {}", env!("CARGO_PKG_VERSION"), world.file));
     log.line(&format!("backend: {}", stepper.describe()));

@@ -377,7 +377,7 @@ fn string_where_a_number_is_expected() {
         "string_where_a_number_is_expected",
         with(base_case(), "/materials/glass/restitution", json!("0.5")),
         "field `materials.glass.restitution`",
-        "has the wrong type: expected f64, got string \"0.5\"",
+        "has the wrong type: expected a number, got string \"0.5\"",
         "write the number without quotes: 0.5",
     );
     // Serde reports only the enclosing tagged enum here; the message must still name the field.
@@ -698,9 +698,8 @@ fn grid_that_would_not_fit_in_memory() {
         "the binning grid would need 100000 x 100000 x 100000 = 1.000e15 cells",
         "shrink the domain to the region the particles can reach",
     );
-    // How much memory: 1e15 cells × 8 bytes.
-    let gib = 8e15 / (1u64 << 30) as f64;
-    assert!(stderr.contains(&format!("{gib:.1} GiB")), "{stderr}");
+    // How much memory: 1e15 cells × 8 bytes = 7.451e6 GiB (exponent notation from 1e6 GiB on).
+    assert!(stderr.contains("7.451e6 GiB"), "{stderr}");
     assert!(stderr.contains("numerics.max_grid_memory"), "{stderr}");
     // A domain whose cell count overflows 64-bit integers is still reported with the true count.
     let s = Scratch::new("grid_that_would_not_fit_in_memory_overflow");
@@ -735,6 +734,143 @@ fn wall_naming_an_unknown_wall_material() {
         "`glass` is not defined in `wall_materials`",
         "use one of the names under `wall_materials`: `steel`",
     );
+}
+
+/// Values no unit slip explains, and names that would collide: refused before any step.
+#[test]
+fn implausible_values_and_clashing_names_are_refused() {
+    expect_rejected(
+        "stiffness_beyond_single_precision",
+        with(base_case(), "/materials/glass/normal_model/stiffness", json!(1e155)),
+        "field `materials.glass.normal_model.stiffness`",
+        "1e155 is beyond single precision",
+        "check its unit",
+    );
+    // dt = 0.02 × π sqrt(m*/k) = 1.6e-18 s: 1.25e15 steps to 2 ms.
+    expect_rejected(
+        "steps_beyond_reason",
+        with(base_case(), "/materials/glass/normal_model/stiffness", json!(1e30)),
+        "field `time.end_time`",
+        "more than 1e10",
+        "check the units of the stiffnesses",
+    );
+    expect_rejected(
+        "end_before_one_step",
+        with(base_case(), "/time/end_time", json!(1e-6)),
+        "field `time.end_time`",
+        "is shorter than one time step",
+        "give a longer end_time",
+    );
+    expect_rejected(
+        "output_every_fraction_of_a_step",
+        with(base_case(), "/time/output_interval", json!(1e-6)),
+        "field `time.output_interval`",
+        "is shorter than the time step",
+        "give an interval of at least",
+    );
+    let mut two_floors = base_case();
+    let floor = two_floors["walls"][0].clone();
+    two_floors["walls"].as_array_mut().unwrap().push(floor);
+    expect_rejected(
+        "two_walls_of_one_name",
+        two_floors,
+        "field `walls[1].name`",
+        "`floor` is used twice",
+        "give each wall its own name",
+    );
+    let glass = base_case()["wall_materials"]["steel"].clone();
+    expect_rejected(
+        "wall_material_named_as_a_particle_material",
+        with(base_case(), "/wall_materials/glass", glass),
+        "field `wall_materials.glass`",
+        "`glass` is also the name of a particle material",
+        "give the wall material a name of its own",
+    );
+    expect_rejected(
+        "negative_wall_density",
+        with(base_case(), "/wall_materials/steel/density", json!(-7800.0)),
+        "field `wall_materials.steel.density`",
+        "must be positive and finite, got -7800",
+        "give a value > 0 in kg/m^3",
+    );
+    expect_rejected(
+        "not_an_object",
+        json!([1, 2]),
+        "case.json",
+        "is valid JSON but not a JSON object",
+        "a case file is one object",
+    );
+    expect_rejected(
+        "quoted_nan",
+        with(base_case(), "/time/gravity", json!([0.0, 0.0, "nan"])),
+        "field `time.gravity[2]`",
+        "has the wrong type: expected a number, got string \"nan\"",
+        "give a finite number: JSON has no NaN or infinity",
+    );
+}
+
+/// Particles must fit the boxes they are placed in, and a random fill cannot ask for more than
+/// its box can hold (it would reserve memory for them all).
+#[test]
+fn boxes_too_small_for_their_particles() {
+    expect_rejected(
+        "fill_narrower_than_a_particle",
+        with(base_case(), "/particle_sets/0/fill/max", json!([0.035, 0.07, 0.07])),
+        "field `particle_sets[0].fill`",
+        "is 5.000e-3 m wide, narrower than its largest particle (1.000e-2 m)",
+        "make the box at least one largest diameter wide",
+    );
+    let inflow = json!([{ "particle_set": "beads", "mass_rate": 0.01,
+                          "region": { "type": "box", "min": [0.01, 0.01, 0.08], "max": [0.015, 0.05, 0.09] } }]);
+    expect_rejected(
+        "inflow_narrower_than_a_particle",
+        with(base_case(), "/inflows", inflow),
+        "field `inflows[0].region`",
+        "is 5.000e-3 m wide, narrower than its largest particle (1.000e-2 m)",
+        "make the box at least one largest diameter wide",
+    );
+    // 0.04³ m³ at 74 % holds 90 spheres of 10 mm.
+    let random = json!({ "min": [0.03, 0.03, 0.03], "max": [0.07, 0.07, 0.07], "arrangement": "random", "count": 1_000_000_000_000u64 });
+    expect_rejected(
+        "random_fill_beyond_the_densest_packing",
+        with(base_case(), "/particle_sets/0/fill", random),
+        "field `particle_sets[0].fill.count`",
+        "asks for 1000000000000 particles; the box holds at most 90 of them",
+        "lower the count",
+    );
+}
+
+/// A run whose stepper cannot be made (here: the GPU's, refused for the loop budget on llvmpipe,
+/// or for want of an adapter) stops before it writes anything.
+#[test]
+fn a_refused_stepper_writes_nothing() {
+    let s = Scratch::new("a_refused_stepper_writes_nothing");
+    let case = with(base_case(), "/particle_sets/0/size", json!({ "type": "uniform", "min": 0.0002, "max": 0.01 }));
+    let case_path = s.case(&case);
+    let out = s.out();
+    let o = granflow(&["run", case_path.to_str().unwrap(), "--out", out.to_str().unwrap(), "--backend", "gpu"]);
+    let stderr = text(&o.stderr);
+    assert!(!o.status.success(), "{stderr}");
+    assert!(stderr.contains("loop passes") || stderr.contains("no GPU adapter found"), "{stderr}");
+    assert!(!out.exists(), "{} was created for a run that could not start:\n{stderr}", out.display());
+}
+
+/// `--until` and `--threads` are checked by the command line.
+#[test]
+fn command_line_limits() {
+    let s = Scratch::new("command_line_limits");
+    let case_path = s.case(&base_case());
+    let out = s.out();
+    for (flag, value, problem) in [
+        ("--until", "-1", "`-1` is not a simulated time: give seconds >= 0"),
+        ("--until", "NaN", "`NaN` is not a simulated time"),
+        ("--threads", "100000", "give a thread count from 1 to 1024"),
+    ] {
+        let o = granflow(&["run", case_path.to_str().unwrap(), "--out", out.to_str().unwrap(), flag, value]);
+        let stderr = text(&o.stderr);
+        assert!(!o.status.success() && stderr.contains(problem), "{flag} {value}:\n{stderr}");
+        assert!(!out.exists(), "{flag} {value} created {}", out.display());
+    }
 }
 
 #[test]
@@ -798,6 +934,26 @@ fn truncated_ascii_stl() {
     s.write("chute.stl", &whole.as_bytes()[..last_vertex + "vertex 0.0".len()]);
     let stderr = rejected_in(&s, &with_stl_wall(base_case(), "chute.stl", 1.0));
     assert_message(&stderr, "chute.stl (walls[1].shape.file)", "triangle 1 cannot be read", "export the mesh again");
+}
+
+#[test]
+fn text_that_is_no_stl() {
+    // An ASCII STL without facets, and a text file of another kind, long enough to pass for a
+    // binary header: read as binary they used to "announce" 1.7e9 triangles.
+    for (name, text) in [
+        ("empty_ascii_stl", format!("solid {}\nendsolid chute\n", "chute ".repeat(20))),
+        ("text_file_as_stl", "this is a readme, not a mesh; ".repeat(10)),
+    ] {
+        let s = Scratch::new(name);
+        s.write("chute.stl", text.as_bytes());
+        let stderr = rejected_in(&s, &with_stl_wall(base_case(), "chute.stl", 1.0));
+        assert_message(
+            &stderr,
+            "chute.stl (walls[1].shape.file)",
+            "is a text file without a single `facet`",
+            "export the mesh again",
+        );
+    }
 }
 
 #[test]

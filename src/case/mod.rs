@@ -474,8 +474,29 @@ pub fn load(path: &Path) -> Result<Case, InputError> {
 
 /// Parses case JSON; `file` names the source in errors.
 pub fn parse(text: &str, file: &str) -> Result<Case, InputError> {
+    if let Ok(value) = serde_json::from_str::<serde_json::Value>(text)
+        && !value.is_object()
+    {
+        return Err(InputError::new(
+            file.to_string(),
+            "is valid JSON but not a JSON object",
+            format!("a case file is one object {{ \"domain\": ..., \"time\": ..., ... }}; {SCHEMA_HINT}"),
+        ));
+    }
     let de = &mut serde_json::Deserializer::from_str(text);
     serde_path_to_error::deserialize(de).map_err(|e| parse_error(text, file, e))
+}
+
+/// serde's Rust type names in words.
+fn plain_type(expected: &str) -> String {
+    let words = [
+        ("f64", "a number"),
+        ("f32", "a number"),
+        ("u64", "a whole number >= 0"),
+        ("u32", "a whole number >= 0"),
+        ("usize", "a whole number >= 0"),
+    ];
+    words.iter().fold(expected.to_string(), |text, (rust, plain)| text.replace(rust, plain))
 }
 
 const SCHEMA_HINT: &str = "see docs/case-format.md for every field, its type and units";
@@ -693,11 +714,14 @@ fn parse_error(text: &str, file: &str, e: serde_path_to_error::Error<serde_json:
             .and_then(|s| s.strip_suffix('"'))
             .filter(|s| s.trim().parse::<f64>().is_ok());
         let fix = match quoted_number {
-            Some(n) if numeric => format!("write the number without quotes: {}", n.trim()),
-            _ => format!("give {expected}; {SCHEMA_HINT}"),
+            Some(n) if numeric && n.trim().parse::<f64>().is_ok_and(f64::is_finite) => {
+                format!("write the number without quotes: {}", n.trim())
+            }
+            Some(_) if numeric => "give a finite number: JSON has no NaN or infinity".to_string(),
+            _ => format!("give {}; {SCHEMA_HINT}", plain_type(expected)),
         };
         let problem = if prefix == "invalid type: " {
-            format!("has the wrong type: expected {expected}, got {unexpected}{position}")
+            format!("has the wrong type: expected {}, got {unexpected}{position}", plain_type(expected))
         } else {
             format!("has an invalid value: expected {expected}, got {unexpected}{position}")
         };

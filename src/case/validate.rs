@@ -2,6 +2,14 @@
 
 use super::*;
 
+/// `value` as the time series writes it: plain for magnitudes in [1e-3, 1e7), else with an
+/// exponent, so that 1e-300 is not printed as 300 digits.
+fn number(value: f64) -> String {
+    let mut text = String::new();
+    crate::output::csv::push_number(&mut text, value);
+    text
+}
+
 struct Checker<'a> {
     file: &'a str,
 }
@@ -11,13 +19,25 @@ impl Checker<'_> {
         InputError::new(format!("{}: field `{field}`", self.file), problem, fix)
     }
 
+    /// A positive value the simulation can hold: it computes in f32, where a value beyond f32's
+    /// normal range becomes 0 or infinite (and its products worse).
     fn positive(&self, field: &str, value: f64, unit: &str) -> Result<(), InputError> {
-        if value.is_finite() && value > 0.0 {
+        let single_precision = f32::MIN_POSITIVE as f64..=f32::MAX as f64;
+        if single_precision.contains(&value) {
             Ok(())
+        } else if value.is_finite() && value > 0.0 {
+            Err(self.fail(
+                field,
+                format!(
+                    "{} is beyond single precision (1.2e-38 to 3.4e38), which the simulation computes in",
+                    number(value)
+                ),
+                format!("give the value in {unit}: check its unit"),
+            ))
         } else {
             Err(self.fail(
                 field,
-                format!("must be positive and finite, got {value}"),
+                format!("must be positive and finite, got {}", number(value)),
                 format!("give a value > 0 in {unit}"),
             ))
         }
@@ -32,7 +52,7 @@ impl Checker<'_> {
         if value.is_finite() && value >= 0.0 {
             Ok(())
         } else {
-            Err(self.fail(field, format!("must be zero or positive, got {value}"), "give a value >= 0"))
+            Err(self.fail(field, format!("must be zero or positive, got {}", number(value)), "give a value >= 0"))
         }
     }
 
@@ -50,7 +70,7 @@ impl Checker<'_> {
         } else {
             Err(self.fail(
                 field,
-                format!("restitution {e} is outside (0, 1]"),
+                format!("restitution {} is outside (0, 1]", number(e)),
                 "give a coefficient of restitution with 0 < e <= 1",
             ))
         }
@@ -68,6 +88,20 @@ impl Checker<'_> {
                 "make each max component larger than min",
             ))
         }
+    }
+
+    /// A box that particles are placed in must be wider than the largest of them in every direction
+    /// (a centre is kept a radius from its faces; in a narrower box a sphere would stick out).
+    fn holds_particles(&self, field: &str, min: &Vec3, max: &Vec3, diameter: f64) -> Result<(), InputError> {
+        let narrowest = (0..3).map(|k| max[k] - min[k]).fold(f64::MAX, f64::min);
+        if narrowest >= diameter {
+            return Ok(());
+        }
+        Err(self.fail(
+            field,
+            format!("is {narrowest:.3e} m wide, narrower than its largest particle ({diameter:.3e} m)"),
+            "make the box at least one largest diameter wide in x, y and z",
+        ))
     }
 
     fn inside_domain(&self, field: &str, min: &Vec3, max: &Vec3, domain: &Domain) -> Result<(), InputError> {
@@ -95,17 +129,17 @@ impl Checker<'_> {
     }
 
     fn material(&self, field: &str, m: &Material, particle: bool) -> Result<(), InputError> {
-        if particle {
-            match m.density {
-                Some(rho) => self.positive(&format!("{field}.density"), rho, "kg/m^3")?,
-                None => {
-                    return Err(self.fail(
-                        &format!("{field}.density"),
-                        "is missing",
-                        "give the particle density in kg/m^3",
-                    ));
-                }
+        match m.density {
+            // A wall material ignores its density, but a nonsensical one is still an error.
+            Some(rho) => self.positive(&format!("{field}.density"), rho, "kg/m^3")?,
+            None if particle => {
+                return Err(self.fail(
+                    &format!("{field}.density"),
+                    "is missing",
+                    "give the particle density in kg/m^3",
+                ));
             }
+            None => {}
         }
         match m.normal_model {
             NormalModel::Linear { stiffness } => {
@@ -252,23 +286,27 @@ fn grid_memory(c: &Checker, case: &Case) -> Result<(), InputError> {
     if bytes <= limit {
         return Ok(());
     }
-    let gib = (1u64 << 30) as f64;
+    // GiB, in plain notation while it is short.
+    let gib = |bytes: f64| {
+        let g = bytes / (1u64 << 30) as f64;
+        if g < 1e6 { format!("{g:.1}") } else { format!("{g:.3e}") }
+    };
     Err(c.fail(
         "domain",
         format!(
-            "the binning grid would need {:.0} x {:.0} x {:.0} = {cells:.3e} cells of {diameter:.3e} m (the largest particle \
-             diameter), {:.1} GiB of memory, above numerics.max_grid_memory = {:.1} GiB",
-            dims[0],
-            dims[1],
-            dims[2],
-            bytes / gib,
-            limit / gib
+            "the binning grid would need {} x {} x {} = {cells:.3e} cells of {diameter:.3e} m (the largest particle \
+             diameter), {} GiB of memory, above numerics.max_grid_memory = {} GiB",
+            number(dims[0]),
+            number(dims[1]),
+            number(dims[2]),
+            gib(bytes),
+            gib(limit)
         ),
         format!(
             "shrink the domain to the region the particles can reach (a domain of {:.3e} m³ fits at this particle size), \
-             or raise numerics.max_grid_memory (in bytes) if the machine has {:.1} GiB to spare",
+             or raise numerics.max_grid_memory (in bytes) if the machine has {} GiB to spare",
             limit / 8.0 * diameter.powi(3),
-            bytes / gib
+            gib(bytes)
         ),
     ))
 }
@@ -301,6 +339,13 @@ pub fn validate(case: &Case, file: &str) -> Result<(), InputError> {
         c.material(&format!("materials.{name}"), m, true)?;
     }
     for (name, m) in &case.wall_materials {
+        if case.materials.contains_key(name) {
+            return Err(c.fail(
+                &format!("wall_materials.{name}"),
+                format!("`{name}` is also the name of a particle material"),
+                "interactions match materials by name: give the wall material a name of its own",
+            ));
+        }
         c.material(&format!("wall_materials.{name}"), m, false)?;
     }
     for (i, inter) in case.interactions.iter().enumerate() {
@@ -360,6 +405,7 @@ pub fn validate(case: &Case, file: &str) -> Result<(), InputError> {
             if let Some(s) = fill.spacing {
                 c.positive(&format!("{f}.fill.spacing"), s, "m")?;
             }
+            c.holds_particles(&format!("{f}.fill"), &fill.min, &fill.max, set.size.max_diameter())?;
             if fill.arrangement == Arrangement::Random && fill.count.is_none() {
                 return Err(c.fail(
                     &format!("{f}.fill.count"),
@@ -367,7 +413,21 @@ pub fn validate(case: &Case, file: &str) -> Result<(), InputError> {
                     "give the number of particles to place",
                 ));
             }
+            // Spheres of the smallest diameter at the densest packing, π/√18 = 74 % of the box.
+            let volume: f64 = (0..3).map(|k| fill.max[k] - fill.min[k]).product();
+            let smallest = std::f64::consts::PI / 6.0 * set.size.min_diameter().powi(3);
+            let most = (std::f64::consts::PI / 18f64.sqrt() * volume / smallest).floor();
+            if let Some(count) = fill.count.filter(|&n| n as f64 > most) {
+                return Err(c.fail(
+                    &format!("{f}.fill.count"),
+                    format!("asks for {count} particles; the box holds at most {most:.0} of them, even packed as densely as spheres go"),
+                    "lower the count (a random fill reaches about half that) or enlarge the box",
+                ));
+            }
         }
+    }
+    if case.numerics.max_grid_memory == 0 {
+        return Err(c.fail("numerics.max_grid_memory", "is 0", "give the memory the binning grid may take, in bytes"));
     }
     grid_memory(&c, case)?;
     for (i, inflow) in case.inflows.iter().enumerate() {
@@ -383,6 +443,8 @@ pub fn validate(case: &Case, file: &str) -> Result<(), InputError> {
             InflowRegion::Box { min, max } => {
                 c.box_ok(&format!("{f}.region"), min, max)?;
                 c.inside_domain(&format!("{f}.region"), min, max, &case.domain)?;
+                let set = case.particle_sets.iter().find(|s| s.name == inflow.particle_set).expect("checked above");
+                c.holds_particles(&format!("{f}.region"), min, max, set.size.max_diameter())?;
             }
             InflowRegion::StlFace { transform, .. } => c.transform(&format!("{f}.region.transform"), transform)?,
         }
@@ -448,6 +510,13 @@ pub fn validate(case: &Case, file: &str) -> Result<(), InputError> {
     }
     for (i, wall) in case.walls.iter().enumerate() {
         let f = format!("walls[{i}]");
+        if case.walls[..i].iter().any(|w| w.name == wall.name) {
+            return Err(c.fail(
+                &format!("{f}.name"),
+                format!("`{}` is used twice", wall.name),
+                "give each wall its own name (it names the wall's force columns and mesh file)",
+            ));
+        }
         if !case.wall_materials.contains_key(&wall.material) {
             return Err(c.fail(
                 &format!("{f}.material"),

@@ -134,6 +134,42 @@ impl World {
     }
 }
 
+/// Most steps a case may ask for: 10¹⁰ steps of even a few particles run for weeks; more means a
+/// unit is wrong somewhere (a stiffness in N/mm, a density in g/cm³, a time in ms).
+const MAX_STEPS: f64 = 1e10;
+
+/// The run must take at least one step and at most `MAX_STEPS`, and write at most a frame a step.
+fn check_step_count(case: &Case, dt: f64, file: &str) -> Result<(), InputError> {
+    let steps = case.time.end_time / dt;
+    let field = |name: &str| format!("{file}: field `time.{name}`");
+    // Not `steps > MAX_STEPS`: a NaN step count is refused too.
+    if steps.is_nan() || steps > MAX_STEPS {
+        return Err(InputError::new(
+            field("end_time"),
+            format!("{} s takes {steps:.3e} steps of dt = {dt:.3e} s, more than 1e10", case.time.end_time),
+            "check the units of the stiffnesses or Young's moduli, densities, sizes and time_step (SI: N/m, Pa, kg/m^3, m, s)",
+        ));
+    }
+    if steps < 1.0 {
+        return Err(InputError::new(
+            field("end_time"),
+            format!("{} s is shorter than one time step, dt = {dt:.3e} s", case.time.end_time),
+            "give a longer end_time, or check the units of the stiffnesses, densities and sizes",
+        ));
+    }
+    if case.time.output_interval < dt {
+        return Err(InputError::new(
+            field("output_interval"),
+            format!(
+                "{} s is shorter than the time step, dt = {dt:.3e} s: every step would write a frame",
+                case.time.output_interval
+            ),
+            format!("give an interval of at least {dt:.3e} s"),
+        ));
+    }
+    Ok(())
+}
+
 /// `x` rounded down to `digits` significant digits, so an advised limit is never above the limit.
 fn floor_significant(x: f64, digits: i32) -> f64 {
     let unit = 10f64.powi(x.log10().floor() as i32 - (digits - 1));
@@ -231,6 +267,15 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
             f * critical
         }
     };
+    check_step_count(&case, dt, file)?;
+    for (i, inflow) in case.inflows.iter().enumerate() {
+        if inflow.start >= case.time.end_time {
+            warnings.push(format!(
+                "inflows[{i}] starts at t = {} s, not before time.end_time = {} s: it inserts nothing",
+                inflow.start, case.time.end_time
+            ));
+        }
+    }
 
     let domain_min = DVec3::from(case.domain.min);
     let domain_max = DVec3::from(case.domain.max);

@@ -50,6 +50,17 @@ pub fn load_stl(path: &Path, transform: &Transform) -> Result<StlTriangles, Inpu
         )
     })?;
     let is_ascii = bytes.starts_with(b"solid") && bytes.windows(5).take(4096).any(|w| w == b"facet");
+    // Text without a facet is no STL of either kind (a binary STL's triangle count and floats
+    // are bytes outside printable text); read as binary it would seem to announce a triangle
+    // count made of four letters.
+    let is_text = bytes.iter().take(512).all(|b| b.is_ascii_graphic() || b.is_ascii_whitespace());
+    if !is_ascii && is_text {
+        return Err(InputError::new(
+            &file,
+            "is a text file without a single `facet`: not an ASCII STL with triangles, nor a binary STL",
+            "export the mesh again (ASCII STL: `solid NAME`, then `facet normal ...` blocks, then `endsolid`)",
+        ));
+    }
     let raw_triangles: Vec<[[f32; 3]; 3]> =
         if is_ascii { read_ascii_stl(bytes, &file)? } else { read_binary_stl(&bytes, &file)? };
     let mut triangles = Vec::new();
