@@ -240,7 +240,8 @@ pub fn run_case(case_path: &Path, out_dir: &Path, opts: &RunOptions) -> Result<R
         let _ = std::fs::remove_dir_all(out_dir.join("vtk"));
         remove_beyond_checkpoint(out_dir, 0)?;
     }
-    std::fs::create_dir_all(out_dir.join("vtk")).with_context(|| format!("cannot create {}", out_dir.display()))?;
+    std::fs::create_dir_all(out_dir.join("vtk"))
+        .with_context(|| format!("--out {}: cannot create the output directory there", out_dir.display()))?;
     let text = std::fs::read(case_path)?;
     write_atomic(&out_dir.join(CASE_COPY), &text)?;
     let case_dir = std::fs::canonicalize(case_path.parent().unwrap_or(Path::new(".")).join("."))?;
@@ -256,17 +257,20 @@ pub fn run_case(case_path: &Path, out_dir: &Path, opts: &RunOptions) -> Result<R
 
 /// Continues the run in `out_dir` from its last checkpoint.
 pub fn resume(out_dir: &Path, opts: &RunOptions) -> Result<RunSummary> {
+    let record_path = out_dir.join(RUN_RECORD);
     let record: RunRecord = serde_json::from_slice(
-        &std::fs::read(out_dir.join(RUN_RECORD))
+        &std::fs::read(&record_path)
             .with_context(|| format!("{} holds no run to resume ({RUN_RECORD} is missing)", out_dir.display()))?,
-    )?;
+    )
+    .with_context(|| format!("{} is damaged (start the case again with --overwrite)", record_path.display()))?;
     let copy = out_dir.join(CASE_COPY);
     let text = std::fs::read_to_string(&copy)?;
     let file = copy.display().to_string();
     let case = crate::case::parse(&text, &file)?;
     crate::case::validate(&case, &file)?;
     let world = crate::world::build(case, &record.case_dir, &file)?;
-    let (state, progress) = checkpoint::read(&out_dir.join(CHECKPOINT), world.contact_slots(), world.wall_slots())?;
+    let (state, progress) = checkpoint::read(&out_dir.join(CHECKPOINT), world.contact_slots(), world.wall_slots())
+        .with_context(|| format!("cannot resume {} (start the case again with --overwrite)", out_dir.display()))?;
     if let Some(until) = opts.until.filter(|&until| until < state.time - 0.5 * world.timing.dt) {
         bail!(
             "{} is at t = {:.6} s (its last checkpoint), later than --until {until} s: a run cannot go back; give a \

@@ -838,6 +838,16 @@ fn boxes_too_small_for_their_particles() {
         "asks for 1000000000000 particles; the box holds at most 90 of them",
         "lower the count",
     );
+    // Accepted, but said: a fill that places nothing, an inflow that starts after the end.
+    let stdout = expect_accepted("fill_of_no_particle", with(base_case(), "/particle_sets/0/fill/count", json!(0)));
+    assert!(stdout.contains("particle set `beads`: the fill places no particle"), "{stdout}");
+    let late = json!([{ "particle_set": "beads", "mass_rate": 0.01, "start": 1.0, "stop": 2.0,
+                        "region": { "type": "box", "min": [0.01, 0.01, 0.08], "max": [0.05, 0.05, 0.095] } }]);
+    let stdout = expect_accepted("inflow_after_the_end", with(base_case(), "/inflows", late));
+    assert!(
+        stdout.contains("inflows[0] starts at t = 1 s, not before time.end_time = 0.002 s: it inserts nothing"),
+        "{stdout}"
+    );
 }
 
 /// A run whose stepper cannot be made (here: the GPU's, refused for the loop budget on llvmpipe,
@@ -871,6 +881,22 @@ fn command_line_limits() {
         assert!(!o.status.success() && stderr.contains(problem), "{flag} {value}:\n{stderr}");
         assert!(!out.exists(), "{flag} {value} created {}", out.display());
     }
+    // --out naming a file.
+    std::fs::write(&out, "a file").unwrap();
+    let o = granflow(&["run", case_path.to_str().unwrap(), "--out", out.to_str().unwrap(), "--backend", "cpu"]);
+    let stderr = text(&o.stderr);
+    assert!(!o.status.success() && stderr.contains("cannot create the output directory there"), "{stderr}");
+    assert!(stderr.contains(&format!("--out {}", out.display())), "{stderr}");
+    // A damaged run record.
+    std::fs::remove_file(&out).unwrap();
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("run.json"), "{").unwrap();
+    let o = granflow(&["run", "--resume", out.to_str().unwrap()]);
+    let stderr = text(&o.stderr);
+    assert!(
+        !o.status.success() && stderr.contains("run.json is damaged (start the case again with --overwrite)"),
+        "{stderr}"
+    );
 }
 
 #[test]
@@ -889,6 +915,14 @@ fn plane_orientation_fields() {
         bounded.clone(),
         "field `walls[0].shape.length_direction`",
         "is parallel to the normal",
+        "give a direction in the plane",
+    );
+    set(&mut bounded, "/walls/0/shape/length_direction", json!([0.0, 0.0, 0.0]));
+    expect_rejected(
+        "length_direction_zero",
+        bounded.clone(),
+        "field `walls[0].shape.length_direction`",
+        "is the zero vector",
         "give a direction in the plane",
     );
     set(&mut bounded, "/walls/0/shape/length_direction", json!([1.0, 0.0, 0.0]));

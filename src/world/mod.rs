@@ -388,7 +388,13 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
                 }
                 Arrangement::Random => inflow::random_fill(kind, lo, hi, fill.count.unwrap_or(0), v, fill.seed),
             };
-            if let Some(asked) = fill.count
+            if placed.is_empty() {
+                warnings.push(format!(
+                    "particle set `{}`: the fill places no particle (its count is 0, or its box is narrower \
+                     than one lattice spacing plus a diameter)",
+                    set.name
+                ));
+            } else if let Some(asked) = fill.count
                 && placed.len() < asked
             {
                 warnings.push(format!(

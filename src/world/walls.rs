@@ -261,7 +261,7 @@ pub fn build(walls: &[Wall], ctx: &WallContext, warnings: &mut Vec<String>) -> R
                         if u == Vec3::ZERO {
                             return Err(InputError::new(
                                 format!("{}: field `walls[{index}].shape.length_direction`", ctx.file),
-                                "is parallel to the normal",
+                                if dir == Vec3::ZERO { "is the zero vector" } else { "is parallel to the normal" },
                                 "give a direction in the plane",
                             ));
                         }
