@@ -144,14 +144,10 @@ fn time_series_header(world: &World) -> Vec<String> {
     );
     for w in &world.case.walls {
         for axis in ["x", "y", "z"] {
-            h.push(format!("force_{}_{axis}_N", sanitize(&w.name)));
+            h.push(format!("force_{}_{axis}_N", crate::case::file_safe(&w.name)));
         }
     }
     h
-}
-
-fn sanitize(name: &str) -> String {
-    name.chars().map(|c| if c.is_ascii_alphanumeric() { c } else { '_' }).collect()
 }
 
 fn write_frame(dir: &Path, frame: u64, state: &SimState) -> Result<String> {
@@ -213,7 +209,7 @@ fn write_walls(dir: &Path, world: &World) -> Result<()> {
         let vertices: Vec<[f32; 3]> = mesh.triangles.iter().flatten().map(|v| (*v).into()).collect();
         let triangles: Vec<[u32; 3]> =
             (0..mesh.triangles.len() as u32).map(|t| [3 * t, 3 * t + 1, 3 * t + 2]).collect();
-        let path = dir.join("vtk").join(format!("wall_{i:02}_{}.vtp", sanitize(&mesh.name)));
+        let path = dir.join("vtk").join(format!("wall_{i:02}_{}.vtp", crate::case::file_safe(&mesh.name)));
         write_mesh_vtp(&path, &vertices, &triangles, vec![])?;
     }
     Ok(())
@@ -222,6 +218,14 @@ fn write_walls(dir: &Path, world: &World) -> Result<()> {
 /// Runs a case into `out_dir`.
 pub fn run_case(case_path: &Path, out_dir: &Path, opts: &RunOptions) -> Result<RunSummary> {
     let world = Arc::new(crate::world::load(case_path)?);
+    let holds_other_files = std::fs::read_dir(out_dir).is_ok_and(|mut entries| entries.next().is_some());
+    if holds_other_files && !out_dir.join(RUN_RECORD).exists() {
+        bail!(
+            "--out {}: the directory holds files but no granflow run; choose a new or empty directory (nothing of yours \
+             is overwritten)",
+            out_dir.display()
+        );
+    }
     if out_dir.join(RUN_RECORD).exists() && !opts.overwrite {
         bail!(
             "{} already holds a run: choose another --out, continue it with --resume {}, or pass --overwrite",
@@ -264,7 +268,9 @@ pub fn resume(out_dir: &Path, opts: &RunOptions) -> Result<RunSummary> {
     )
     .with_context(|| format!("{} is damaged (start the case again with --overwrite)", record_path.display()))?;
     let copy = out_dir.join(CASE_COPY);
-    let text = std::fs::read_to_string(&copy)?;
+    let text = std::fs::read_to_string(&copy).with_context(|| {
+        format!("cannot resume {}: its copy of the case, {}, cannot be read", out_dir.display(), copy.display())
+    })?;
     let file = copy.display().to_string();
     let case = crate::case::parse(&text, &file)?;
     crate::case::validate(&case, &file)?;

@@ -794,6 +794,53 @@ fn implausible_values_and_clashing_names_are_refused() {
         "give a value > 0 in kg/m^3",
     );
     expect_rejected(
+        "friction_beyond_single_precision",
+        with(base_case(), "/materials/glass/friction", json!(1e300)),
+        "field `materials.glass.friction`",
+        "1e300 is beyond single precision (at most 3.4e38)",
+        "check its unit",
+    );
+    expect_rejected(
+        "gravity_beyond_single_precision",
+        with(base_case(), "/time/gravity", json!([0.0, 0.0, -1e300])),
+        "field `time.gravity`",
+        "has a component beyond single precision: [0, 0, -1e300]",
+        "give three finite numbers",
+    );
+    expect_rejected(
+        "wall_without_a_name",
+        with(base_case(), "/walls/0/name", json!("")),
+        "field `walls[0].name`",
+        "is empty",
+        "give each wall its own name",
+    );
+    let mut alike = base_case();
+    let mut belt = alike["walls"][0].clone();
+    belt["name"] = json!("belt a");
+    alike["walls"][0]["name"] = json!("belt_a");
+    alike["walls"].as_array_mut().unwrap().push(belt);
+    expect_rejected(
+        "walls_named_alike",
+        alike,
+        "field `walls[1].name`",
+        "`belt a` and `belt_a` are the same name in files and columns (`belt_a`)",
+        "give each wall its own name",
+    );
+    expect_rejected(
+        "particle_wider_than_the_domain",
+        with(base_case(), "/particle_sets/0/size/diameter", json!(10.0)),
+        "field `particle_sets[0].size`",
+        "its largest diameter, 1.000e1 m, is wider than the domain",
+        "check the unit of the sizes",
+    );
+    expect_rejected(
+        "no_particles_allowed",
+        with(base_case(), "/numerics", json!({ "max_particles": 0 })),
+        "field `numerics.max_particles`",
+        "is 0",
+        "leave it out for the estimate",
+    );
+    expect_rejected(
         "not_an_object",
         json!([1, 2]),
         "case.json",
@@ -887,8 +934,16 @@ fn command_line_limits() {
     let stderr = text(&o.stderr);
     assert!(!o.status.success() && stderr.contains("cannot create the output directory there"), "{stderr}");
     assert!(stderr.contains(&format!("--out {}", out.display())), "{stderr}");
-    // A damaged run record.
+    // --out naming a directory of other files: nothing of the user's is overwritten.
     std::fs::remove_file(&out).unwrap();
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("log.txt"), "the user's own notes").unwrap();
+    let o = granflow(&["run", case_path.to_str().unwrap(), "--out", out.to_str().unwrap(), "--backend", "cpu"]);
+    let stderr = text(&o.stderr);
+    assert!(!o.status.success() && stderr.contains("the directory holds files but no granflow run"), "{stderr}");
+    assert_eq!(std::fs::read_to_string(out.join("log.txt")).unwrap(), "the user's own notes");
+    std::fs::remove_dir_all(&out).unwrap();
+    // A damaged run record.
     std::fs::create_dir_all(&out).unwrap();
     std::fs::write(out.join("run.json"), "{").unwrap();
     let o = granflow(&["run", "--resume", out.to_str().unwrap()]);
@@ -977,6 +1032,7 @@ fn text_that_is_no_stl() {
     for (name, text) in [
         ("empty_ascii_stl", format!("solid {}\nendsolid chute\n", "chute ".repeat(20))),
         ("text_file_as_stl", "this is a readme, not a mesh; ".repeat(10)),
+        ("zero_byte_stl", String::new()),
     ] {
         let s = Scratch::new(name);
         s.write("chute.stl", text.as_bytes());
@@ -984,10 +1040,21 @@ fn text_that_is_no_stl() {
         assert_message(
             &stderr,
             "chute.stl (walls[1].shape.file)",
-            "is a text file without a single `facet`",
+            if text.is_empty() { "is empty (0 bytes)" } else { "is a text file without a single `facet`" },
             "export the mesh again",
         );
     }
+    // A mesh moved out of the domain is accepted, with a warning.
+    let s = Scratch::new("stl_outside_the_domain");
+    let [a, b] = square(0.01, 0.09, 0.01);
+    s.write("chute.stl", &binary_stl(b"chute", 2, &[a, b]));
+    let case = with(
+        with_stl_wall(base_case(), "chute.stl", 1.0),
+        "/walls/1/shape/transform/translation",
+        json!([1000.0, 0.0, 0.0]),
+    );
+    let stdout = accepted_in(&s, &case);
+    assert!(stdout.contains("walls[1] (`chute`) lies entirely outside the domain"), "{stdout}");
 }
 
 #[test]

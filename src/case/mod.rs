@@ -473,6 +473,12 @@ pub fn load(path: &Path) -> Result<Case, InputError> {
 }
 
 /// Parses case JSON; `file` names the source in errors.
+/// `name` as it appears in file and column names (`wall_00_NAME.vtp`, `force_NAME_x_N`): every
+/// character but ASCII letters and digits becomes `_`.
+pub fn file_safe(name: &str) -> String {
+    name.chars().map(|c| if c.is_ascii_alphanumeric() { c } else { '_' }).collect()
+}
+
 pub fn parse(text: &str, file: &str) -> Result<Case, InputError> {
     if let Ok(value) = serde_json::from_str::<serde_json::Value>(text)
         && !value.is_object()

@@ -2,6 +2,11 @@
 
 use super::*;
 
+/// The smallest of a box's three extents.
+fn narrowest_extent(min: &Vec3, max: &Vec3) -> f64 {
+    (0..3).map(|k| max[k] - min[k]).fold(f64::MAX, f64::min)
+}
+
 /// `value` as the time series writes it: plain for magnitudes in [1e-3, 1e7), else with an
 /// exponent, so that 1e-300 is not printed as 300 digits.
 fn number(value: f64) -> String {
@@ -49,19 +54,57 @@ impl Checker<'_> {
     }
 
     fn non_negative(&self, field: &str, value: f64) -> Result<(), InputError> {
-        if value.is_finite() && value >= 0.0 {
+        if (0.0..=f32::MAX as f64).contains(&value) {
             Ok(())
+        } else if value.is_finite() && value > 0.0 {
+            Err(self.fail(
+                field,
+                format!(
+                    "{} is beyond single precision (at most 3.4e38), which the simulation computes in",
+                    number(value)
+                ),
+                "give a value >= 0 in SI units: check its unit",
+            ))
         } else {
             Err(self.fail(field, format!("must be zero or positive, got {}", number(value)), "give a value >= 0"))
         }
     }
 
     fn finite_vec(&self, field: &str, v: &Vec3) -> Result<(), InputError> {
-        if v.iter().all(|x| x.is_finite()) {
+        // Finite in f32, which the simulation computes in.
+        if v.iter().all(|x| x.abs() <= f32::MAX as f64) {
             Ok(())
         } else {
-            Err(self.fail(field, format!("has a non-finite component: {v:?}"), "give three finite numbers"))
+            let shown: Vec<String> = v.iter().map(|&x| number(x)).collect();
+            Err(self.fail(
+                field,
+                format!("has a component beyond single precision: [{}]", shown.join(", ")),
+                "give three finite numbers, in SI units",
+            ))
         }
+    }
+
+    /// A name: not empty, and distinct from the `earlier` ones also as it appears in file and
+    /// column names (`file_safe`).
+    fn name<'n>(
+        &self,
+        field: &str,
+        name: &str,
+        mut earlier: impl Iterator<Item = &'n String>,
+        fix: &str,
+    ) -> Result<(), InputError> {
+        if name.is_empty() {
+            return Err(self.fail(field, "is empty", fix));
+        }
+        if let Some(other) = earlier.find(|other| file_safe(other) == file_safe(name)) {
+            let problem = if other == name {
+                format!("`{name}` is used twice")
+            } else {
+                format!("`{name}` and `{other}` are the same name in files and columns (`{}`)", file_safe(name))
+            };
+            return Err(self.fail(field, problem, fix));
+        }
+        Ok(())
     }
 
     fn restitution(&self, field: &str, e: f64) -> Result<(), InputError> {
@@ -93,7 +136,7 @@ impl Checker<'_> {
     /// A box that particles are placed in must be wider than the largest of them in every direction
     /// (a centre is kept a radius from its faces; in a narrower box a sphere would stick out).
     fn holds_particles(&self, field: &str, min: &Vec3, max: &Vec3, diameter: f64) -> Result<(), InputError> {
-        let narrowest = (0..3).map(|k| max[k] - min[k]).fold(f64::MAX, f64::min);
+        let narrowest = narrowest_extent(min, max);
         if narrowest >= diameter {
             return Ok(());
         }
@@ -336,9 +379,11 @@ pub fn validate(case: &Case, file: &str) -> Result<(), InputError> {
         return Err(c.fail("materials", "is empty", "define at least one particle material"));
     }
     for (name, m) in &case.materials {
+        c.name(&format!("materials.{name}"), name, std::iter::empty(), "give the material a name")?;
         c.material(&format!("materials.{name}"), m, true)?;
     }
     for (name, m) in &case.wall_materials {
+        c.name(&format!("wall_materials.{name}"), name, std::iter::empty(), "give the wall material a name")?;
         if case.materials.contains_key(name) {
             return Err(c.fail(
                 &format!("wall_materials.{name}"),
@@ -391,14 +436,20 @@ pub fn validate(case: &Case, file: &str) -> Result<(), InputError> {
                 format!("use one of the names under `materials`: {}", names(case.materials.keys())),
             ));
         }
-        if case.particle_sets[..i].iter().any(|s| s.name == set.name) {
+        c.name(
+            &format!("{f}.name"),
+            &set.name,
+            case.particle_sets[..i].iter().map(|s| &s.name),
+            "give each particle set its own name",
+        )?;
+        c.size(&format!("{f}.size"), &set.size)?;
+        if set.size.max_diameter() > narrowest_extent(&case.domain.min, &case.domain.max) {
             return Err(c.fail(
-                &format!("{f}.name"),
-                format!("`{}` is used twice", set.name),
-                "give each particle set its own name",
+                &format!("{f}.size"),
+                format!("its largest diameter, {:.3e} m, is wider than the domain", set.size.max_diameter()),
+                "check the unit of the sizes (m) and the domain's extent",
             ));
         }
-        c.size(&format!("{f}.size"), &set.size)?;
         if let Some(fill) = &set.fill {
             c.box_ok(&format!("{f}.fill"), &fill.min, &fill.max)?;
             c.inside_domain(&format!("{f}.fill"), &fill.min, &fill.max, &case.domain)?;
@@ -505,18 +556,24 @@ pub fn validate(case: &Case, file: &str) -> Result<(), InputError> {
         case.numerics.gpu_impact_log,
         "give the wall impacts the GPU may log between outputs (262144 is the default, 64 bytes each)",
     )?;
+    if case.numerics.max_particles == Some(0) {
+        return Err(c.fail(
+            "numerics.max_particles",
+            "is 0",
+            "give the most particles alive at once, or leave it out for the estimate",
+        ));
+    }
     if let Some(skin) = case.numerics.neighbour_skin {
         c.non_negative("numerics.neighbour_skin", skin)?;
     }
     for (i, wall) in case.walls.iter().enumerate() {
         let f = format!("walls[{i}]");
-        if case.walls[..i].iter().any(|w| w.name == wall.name) {
-            return Err(c.fail(
-                &format!("{f}.name"),
-                format!("`{}` is used twice", wall.name),
-                "give each wall its own name (it names the wall's force columns and mesh file)",
-            ));
-        }
+        c.name(
+            &format!("{f}.name"),
+            &wall.name,
+            case.walls[..i].iter().map(|w| &w.name),
+            "give each wall its own name (it names the wall's force columns and mesh file)",
+        )?;
         if !case.wall_materials.contains_key(&wall.material) {
             return Err(c.fail(
                 &format!("{f}.material"),

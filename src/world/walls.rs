@@ -49,6 +49,9 @@ pub fn load_stl(path: &Path, transform: &Transform) -> Result<StlTriangles, Inpu
             "check the path; it is relative to the case file",
         )
     })?;
+    if bytes.is_empty() {
+        return Err(InputError::new(&file, "is empty (0 bytes)", "export the mesh again or copy the whole file"));
+    }
     let is_ascii = bytes.starts_with(b"solid") && bytes.windows(5).take(4096).any(|w| w == b"facet");
     // Text without a facet is no STL of either kind (a binary STL's triangle count and floats
     // are bytes outside printable text); read as binary it would seem to announce a triangle
@@ -232,6 +235,18 @@ pub fn build(walls: &[Wall], ctx: &WallContext, warnings: &mut Vec<String>) -> R
                         format!("{} (walls[{index}].shape.file)", path.display()),
                         format!("spans {size:.1} m against a domain of {domain_size:.2} m: it looks like millimetres"),
                         format!("set walls[{index}].shape.transform.scale to 0.001: CAD exports are often in mm"),
+                    ));
+                }
+                let (lo, hi) = loaded
+                    .triangles
+                    .iter()
+                    .flatten()
+                    .fold((Vec3::MAX, Vec3::MIN), |(lo, hi), v| (lo.min(*v), hi.max(*v)));
+                if hi.cmplt(ctx.domain_min).any() || lo.cmpgt(ctx.domain_max).any() {
+                    warnings.push(format!(
+                        "walls[{index}] (`{}`) lies entirely outside the domain, from {lo:?} to {hi:?} m: no particle \
+                         can touch it; check its transform",
+                        wall.name
                     ));
                 }
                 if loaded.degenerate > 0 {
