@@ -242,7 +242,7 @@ pub fn run_case(case_path: &Path, out_dir: &Path, opts: &RunOptions) -> Result<R
             let _ = std::fs::remove_file(out_dir.join(file));
         }
         let _ = std::fs::remove_dir_all(out_dir.join("vtk"));
-        remove_beyond_checkpoint(out_dir, 0)?;
+        crate::output::atomic::remove_stale_temp_files(out_dir)?;
     }
     std::fs::create_dir_all(out_dir.join("vtk"))
         .with_context(|| format!("--out {}: cannot create the output directory there", out_dir.display()))?;

@@ -472,13 +472,13 @@ pub fn load(path: &Path) -> Result<Case, InputError> {
     Ok(case)
 }
 
-/// Parses case JSON; `file` names the source in errors.
 /// `name` as it appears in file and column names (`wall_00_NAME.vtp`, `force_NAME_x_N`): every
 /// character but ASCII letters and digits becomes `_`.
 pub fn file_safe(name: &str) -> String {
     name.chars().map(|c| if c.is_ascii_alphanumeric() { c } else { '_' }).collect()
 }
 
+/// Parses case JSON; `file` names the source in errors.
 pub fn parse(text: &str, file: &str) -> Result<Case, InputError> {
     if let Ok(value) = serde_json::from_str::<serde_json::Value>(text)
         && !value.is_object()
@@ -718,11 +718,9 @@ fn parse_error(text: &str, file: &str, e: serde_path_to_error::Error<serde_json:
         let quoted_number = unexpected
             .strip_prefix("string \"")
             .and_then(|s| s.strip_suffix('"'))
-            .filter(|s| s.trim().parse::<f64>().is_ok());
+            .and_then(|s| s.trim().parse::<f64>().ok().map(|value| (s.trim(), value)));
         let fix = match quoted_number {
-            Some(n) if numeric && n.trim().parse::<f64>().is_ok_and(f64::is_finite) => {
-                format!("write the number without quotes: {}", n.trim())
-            }
+            Some((n, value)) if numeric && value.is_finite() => format!("write the number without quotes: {n}"),
             Some(_) if numeric => "give a finite number: JSON has no NaN or infinity".to_string(),
             _ => format!("give {}; {SCHEMA_HINT}", plain_type(expected)),
         };

@@ -26,19 +26,21 @@ impl Checker<'_> {
 
     /// A positive value the simulation can hold: it computes in f32, where a value beyond f32's
     /// normal range becomes 0 or infinite (and its products worse).
+    /// A finite positive `value` outside the `range` of f32 a field allows: a unit slip.
+    fn beyond_single_precision(&self, field: &str, value: f64, range: &str, unit: &str) -> InputError {
+        self.fail(
+            field,
+            format!("{} is beyond single precision ({range}), which the simulation computes in", number(value)),
+            format!("give the value in {unit}: check its unit"),
+        )
+    }
+
     fn positive(&self, field: &str, value: f64, unit: &str) -> Result<(), InputError> {
         let single_precision = f32::MIN_POSITIVE as f64..=f32::MAX as f64;
         if single_precision.contains(&value) {
             Ok(())
         } else if value.is_finite() && value > 0.0 {
-            Err(self.fail(
-                field,
-                format!(
-                    "{} is beyond single precision (1.2e-38 to 3.4e38), which the simulation computes in",
-                    number(value)
-                ),
-                format!("give the value in {unit}: check its unit"),
-            ))
+            Err(self.beyond_single_precision(field, value, "1.2e-38 to 3.4e38", unit))
         } else {
             Err(self.fail(
                 field,
@@ -57,14 +59,7 @@ impl Checker<'_> {
         if (0.0..=f32::MAX as f64).contains(&value) {
             Ok(())
         } else if value.is_finite() && value > 0.0 {
-            Err(self.fail(
-                field,
-                format!(
-                    "{} is beyond single precision (at most 3.4e38), which the simulation computes in",
-                    number(value)
-                ),
-                "give a value >= 0 in SI units: check its unit",
-            ))
+            Err(self.beyond_single_precision(field, value, "at most 3.4e38", "SI units"))
         } else {
             Err(self.fail(field, format!("must be zero or positive, got {}", number(value)), "give a value >= 0"))
         }
