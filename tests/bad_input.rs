@@ -415,6 +415,30 @@ fn missing_required_field() {
     );
 }
 
+/// A choice that is none of an enum's: named at the field that holds it, whether that is the tag
+/// of a tagged enum (`type`) or a plain choice inside one (a cylinder's `contact`).
+#[test]
+fn unknown_choice_names_its_field() {
+    expect_rejected(
+        "unknown_choice_tag",
+        with(base_case(), "/walls/0/shape/type", json!("cylindre")),
+        "field `walls[0].shape.type`",
+        "`cylindre` is not one of the choices",
+        "did you mean `cylinder`?",
+    );
+    let cylinder = json!({
+        "type": "cylinder", "axis_start": [0.0, 0.05, 0.05], "axis_end": [0.1, 0.05, 0.05],
+        "radius": 0.02, "rpm": 10.0, "contact": "outer"
+    });
+    expect_rejected(
+        "unknown_choice_inside_tagged",
+        with(base_case(), "/walls/0/shape", cylinder),
+        "field `walls[0].shape.contact`",
+        "`outer` is not one of the choices",
+        "`outside`",
+    );
+}
+
 #[test]
 fn invalid_json_names_the_line() {
     let s = Scratch::new("invalid_json_names_the_line");
@@ -611,6 +635,31 @@ fn moisture_fields_are_checked() {
         "field `materials.glass.moisture.asperity_height`",
         "must be zero or positive",
         "give a value >= 0",
+    );
+    // Roughness as tall as the radius (DIAMETER / 2) is refused, just below it accepted: on the
+    // particle material and on the wall material, which touches every set.
+    let radius = 0.5 * DIAMETER;
+    expect_rejected(
+        "asperity_as_tall_as_the_particle",
+        wet(json!({ "water_content_wt_pct": 5.0, "asperity_height": radius })),
+        "field `materials.glass.moisture.asperity_height`",
+        &format!("m is as tall as the smallest particle it touches (radius {radius} m)"),
+        "a small fraction of the radius",
+    );
+    expect_rejected(
+        "wall_asperity_as_tall_as_the_particle",
+        with(
+            base_case(),
+            "/wall_materials/steel/moisture",
+            json!({ "contact_angle_deg": 30.0, "asperity_height": 10.0 }),
+        ),
+        "field `wall_materials.steel.moisture.asperity_height`",
+        "10 m is as tall as the smallest particle it touches",
+        "a small fraction of the radius",
+    );
+    expect_accepted(
+        "asperity_below_the_radius",
+        wet(json!({ "water_content_wt_pct": 5.0, "asperity_height": 0.99 * radius })),
     );
     // Two wet materials of one pair with different force laws.
     let mut case = wet(json!({ "water_content_wt_pct": 5.0, "bridge_force_law": "willett" }));
@@ -895,6 +944,25 @@ fn boxes_too_small_for_their_particles() {
         stdout.contains("inflows[0] starts at t = 1 s, not before time.end_time = 0.002 s: it inserts nothing"),
         "{stdout}"
     );
+    // An inflow asking for more in one insertion than its box holds: the box of 0.04 × 0.04 ×
+    // 0.015 m holds at most π/√18 × 2.4e-5 m³ / (4/3 π (5 mm)³) = 33.9 spheres; an insertion every
+    // 10 steps of 1e-6 s asks for rate × 1e-5 s of them.
+    let inflow = |rate: f64| {
+        let feed = json!([{ "particle_set": "beads", "count_rate": rate, "start": 0.0, "stop": 0.002,
+                            "region": { "type": "box", "min": [0.01, 0.01, 0.08], "max": [0.05, 0.05, 0.095] } }]);
+        let case = with(with(base_case(), "/inflows", feed), "/time/time_step", json!(1e-6));
+        with(case, "/numerics", json!({ "insert_interval": 10 }))
+    };
+    let stdout = expect_accepted("inflow_beyond_its_region", inflow(3.4e6));
+    assert!(
+        stdout.contains(
+            "inflows[0] asks for 34 particles an insertion (every 10 steps), more than its region holds at \
+                         once even packed as densely as spheres go (33)"
+        ),
+        "{stdout}"
+    );
+    let stdout = expect_accepted("inflow_within_its_region", inflow(3.3e6));
+    assert!(!stdout.contains("asks for"), "{stdout}");
 }
 
 /// A run whose stepper cannot be made (here: the GPU's, refused for the loop budget on llvmpipe,

@@ -700,7 +700,13 @@ fn parse_error(text: &str, file: &str, e: serde_path_to_error::Error<serde_json:
             Some(name) => format!("did you mean `{name}`? The choices are {list}"),
             None => format!("use one of {list}"),
         };
-        return InputError::new(located(&path), format!("`{given}` is not one of the choices{position}"), fix);
+        // A tag (`type`) is at the path; a plain enum field inside a tagged enum is below it.
+        let exact = if known { locate_unexpected(text, &path, &format!("string {given:?}")) } else { None };
+        let (at, position) = match exact {
+            Some(at) => (at, String::new()),
+            None => (path.clone(), position.clone()),
+        };
+        return InputError::new(located(&at), format!("`{given}` is not one of the choices{position}"), fix);
     }
     for prefix in ["invalid type: ", "invalid value: "] {
         let Some(rest) = message.strip_prefix(prefix) else {

@@ -314,6 +314,34 @@ fn names<'a>(names: impl Iterator<Item = &'a String>) -> String {
 /// The binning grid has cells one largest diameter wide over the whole domain, two u32 per cell.
 /// Estimated in f64 here, before any integer cell count can overflow (the world's exact check
 /// follows in `world::build`).
+/// An asperity height is roughness, a small fraction of a particle's radius: one as tall as the
+/// smallest particle it touches (of the material's sets; a wall's: of any set) is a slip, usually of units.
+fn asperity_heights(c: &Checker, case: &Case) -> Result<(), InputError> {
+    let smallest_radius = |material: Option<&String>| {
+        let sets = case.particle_sets.iter().filter(|s| material.is_none_or(|m| &s.material == m));
+        sets.map(|s| 0.5 * s.size.min_diameter()).reduce(f64::min)
+    };
+    let materials = case.materials.iter().map(|(name, m)| ("materials", name, m, smallest_radius(Some(name))));
+    let walls = case.wall_materials.iter().map(|(name, m)| ("wall_materials", name, m, smallest_radius(None)));
+    for (kind, name, m, radius) in materials.chain(walls) {
+        let (Some(w), Some(radius)) = (&m.moisture, radius) else {
+            continue;
+        };
+        if w.asperity_height >= radius {
+            return Err(c.fail(
+                &format!("{kind}.{name}.moisture.asperity_height"),
+                format!(
+                    "{} m is as tall as the smallest particle it touches (radius {} m)",
+                    number(w.asperity_height),
+                    number(radius)
+                ),
+                "give the surface roughness in metres, a small fraction of the radius (e.g. 1e-5), or 0 for smooth",
+            ));
+        }
+    }
+    Ok(())
+}
+
 fn grid_memory(c: &Checker, case: &Case) -> Result<(), InputError> {
     let diameter = case.particle_sets.iter().map(|s| s.size.max_diameter()).fold(0.0, f64::max);
     let dims: Vec<f64> =
@@ -472,6 +500,7 @@ pub fn validate(case: &Case, file: &str) -> Result<(), InputError> {
             }
         }
     }
+    asperity_heights(&c, case)?;
     if case.numerics.max_grid_memory == 0 {
         return Err(c.fail("numerics.max_grid_memory", "is 0", "give the memory the binning grid may take, in bytes"));
     }

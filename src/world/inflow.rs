@@ -92,6 +92,35 @@ impl InflowSource {
         if due > 0.0 { (due - done) / due } else { 0.0 }
     }
 
+    /// Particles a second the rate asks for (a mass rate by the kind's mean particle mass).
+    pub fn count_rate(&self, kind: &ParticleKind) -> f64 {
+        match self.rate {
+            FeedRate::MassPerSecond(r) => r / kind.size.mean_mass(kind.density),
+            FeedRate::CountPerSecond(r) => r,
+        }
+    }
+
+    /// The most spheres of `radius` the region holds at once: in a box π/√18 of its volume (the
+    /// densest packing, Hales 2005); on a face one layer, centres on the face, at most as many
+    /// discs of that radius as cover the face grown by a radius (its area plus perimeter × r plus
+    /// π r², triangle by triangle).
+    pub fn capacity(&self, radius: f64) -> f64 {
+        match &self.shape {
+            InflowShape::Box { min, max } => {
+                let volume = (*max - *min).element_product();
+                std::f64::consts::PI / 18f64.sqrt() * volume / (4.0 / 3.0 * std::f64::consts::PI * radius.powi(3))
+            }
+            InflowShape::Face { triangles, .. } => triangles
+                .iter()
+                .map(|[a, b, c]| {
+                    let area = 0.5 * (*b - *a).cross(*c - *a).length();
+                    let perimeter = a.distance(*b) + b.distance(*c) + c.distance(*a);
+                    (area + perimeter * radius) / (std::f64::consts::PI * radius * radius) + 1.0
+                })
+                .sum(),
+        }
+    }
+
     fn sample_position(&self, rng: &mut Rng, radius: f64) -> DVec3 {
         match &self.shape {
             InflowShape::Box { min, max } => {

@@ -409,15 +409,29 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
             }
         }
     }
+    // An inflow asking for more in one insertion than its region holds at once, even packed
+    // densely, cannot keep up from the start (a slower shortfall is reported as the run finds it).
+    let insertion = case.numerics.insert_interval as f64 * dt;
+    for (i, s) in inflows.iter().enumerate() {
+        let kind = &kinds[s.kind];
+        let (asked, most) = (s.count_rate(kind) * insertion, s.capacity(kind.min_radius()));
+        if asked > most {
+            warnings.push(format!(
+                "inflows[{i}] asks for {:.0} particles an insertion (every {} steps), more than its region \
+                 holds at once even packed as densely as spheres go ({:.0}): it will insert far less than asked; \
+                 lower the rate, enlarge the region or insert more often (numerics.insert_interval)",
+                asked,
+                case.numerics.insert_interval,
+                most.floor(),
+            ));
+        }
+    }
     let inflow_count: f64 = inflows
         .iter()
         .map(|s| {
             let kind = &kinds[s.kind];
             let duration = s.stop.unwrap_or(case.time.end_time).min(case.time.end_time) - s.start;
-            let by_rate = match s.rate {
-                FeedRate::MassPerSecond(r) => r * duration / kind.size.mean_mass(kind.density),
-                FeedRate::CountPerSecond(r) => r * duration,
-            };
+            let by_rate = s.count_rate(kind) * duration;
             let by_mass = s.total_mass.map_or(f64::MAX, |m| m / kind.size.mean_mass(kind.density));
             by_rate.min(by_mass).max(0.0)
         })
