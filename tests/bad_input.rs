@@ -643,7 +643,7 @@ fn moisture_fields_are_checked() {
         "asperity_as_tall_as_the_particle",
         wet(json!({ "water_content_wt_pct": 5.0, "asperity_height": radius })),
         "field `materials.glass.moisture.asperity_height`",
-        &format!("m is as tall as the smallest particle it touches (radius {radius} m)"),
+        &format!("m is not below the radius of the smallest particle it touches, {radius} m"),
         "a small fraction of the radius",
     );
     expect_rejected(
@@ -654,7 +654,7 @@ fn moisture_fields_are_checked() {
             json!({ "contact_angle_deg": 30.0, "asperity_height": 10.0 }),
         ),
         "field `wall_materials.steel.moisture.asperity_height`",
-        "10 m is as tall as the smallest particle it touches",
+        "10 m is not below the radius of the smallest particle it touches",
         "a small fraction of the radius",
     );
     expect_accepted(

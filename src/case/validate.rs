@@ -311,11 +311,9 @@ fn names<'a>(names: impl Iterator<Item = &'a String>) -> String {
     if list.is_empty() { "none defined".into() } else { list.join(", ") }
 }
 
-/// The binning grid has cells one largest diameter wide over the whole domain, two u32 per cell.
-/// Estimated in f64 here, before any integer cell count can overflow (the world's exact check
-/// follows in `world::build`).
 /// An asperity height is roughness, a small fraction of a particle's radius: one as tall as the
-/// smallest particle it touches (of the material's sets; a wall's: of any set) is a slip, usually of units.
+/// smallest particle it touches (of the material's sets; a wall's: of any set) is a slip, usually
+/// of units.
 fn asperity_heights(c: &Checker, case: &Case) -> Result<(), InputError> {
     let smallest_radius = |material: Option<&String>| {
         let sets = case.particle_sets.iter().filter(|s| material.is_none_or(|m| &s.material == m));
@@ -331,7 +329,7 @@ fn asperity_heights(c: &Checker, case: &Case) -> Result<(), InputError> {
             return Err(c.fail(
                 &format!("{kind}.{name}.moisture.asperity_height"),
                 format!(
-                    "{} m is as tall as the smallest particle it touches (radius {} m)",
+                    "{} m is not below the radius of the smallest particle it touches, {} m",
                     number(w.asperity_height),
                     number(radius)
                 ),
@@ -342,6 +340,9 @@ fn asperity_heights(c: &Checker, case: &Case) -> Result<(), InputError> {
     Ok(())
 }
 
+/// The binning grid has cells one largest diameter wide over the whole domain, two u32 per cell.
+/// Estimated in f64 here, before any integer cell count can overflow (the world's exact check
+/// follows in `world::build`).
 fn grid_memory(c: &Checker, case: &Case) -> Result<(), InputError> {
     let diameter = case.particle_sets.iter().map(|s| s.size.max_diameter()).fold(0.0, f64::max);
     let dims: Vec<f64> =
