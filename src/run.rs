@@ -191,15 +191,18 @@ fn remove_beyond_checkpoint(out_dir: &Path, frames: u64) -> Result<()> {
     Ok(())
 }
 
-/// Writes the checkpoint of `state`, with the totals recorded so far.
+/// Writes the checkpoint of the stepper's state, with the totals recorded up to it (what a GPU
+/// stepper read back with the state included).
 fn save_checkpoint(
     out_dir: &Path,
     world: &World,
-    state: &SimState,
+    stepper: &mut dyn Stepper,
     progress: &mut Progress,
-    totals: &Totals,
+    totals: &mut Totals,
 ) -> Result<()> {
+    stepper.report_pending(totals);
     progress.totals = totals.clone();
+    let state = stepper.state();
     checkpoint::write(&out_dir.join(CHECKPOINT), state, world.contact_slots(), world.wall_slots(), progress)?;
     Ok(())
 }
@@ -371,11 +374,13 @@ fn drive(
     // Slot overflows already reported (on resume: those of the run before).
     let mut reported_overflow = stepper.state().overflow;
     let output = |stepper: &mut dyn Stepper,
-                  totals: &Totals,
+                  totals: &mut Totals,
                   progress: &mut Progress,
                   series: &mut TimeSeriesCsv,
                   pvd: &mut PvdSeries|
      -> Result<()> {
+        // The totals up to this step: a GPU stepper hands over what it reads back with the state.
+        stepper.report_pending(totals);
         let forces = stepper.wall_forces();
         let s = stepper.state();
         let mut row = vec![
@@ -415,7 +420,7 @@ fn drive(
     if progress.frame_times.is_empty() {
         output(stepper.as_mut(), &mut totals, &mut progress, &mut series, &mut pvd)?;
         // A checkpoint at the start too: a run stopped before its first interval can be resumed.
-        save_checkpoint(out_dir, &world, stepper.state(), &mut progress, &totals)?;
+        save_checkpoint(out_dir, &world, stepper.as_mut(), &mut progress, &mut totals)?;
     }
     log.flush()?;
     // In the loop the stepper is asked only for its clock: a GPU stepper synchronises with the
@@ -453,7 +458,7 @@ fn drive(
             }
         }
         if time >= next_checkpoint - 0.5 * dt {
-            save_checkpoint(out_dir, &world, stepper.state(), &mut progress, &totals)?;
+            save_checkpoint(out_dir, &world, stepper.as_mut(), &mut progress, &mut totals)?;
             next_checkpoint += world.timing.checkpoint_interval;
         }
         bar.inc(1);
@@ -466,7 +471,7 @@ fn drive(
     if let Some(blowup) = stepper.take_stop() {
         return Err(stopped(&mut log, out_dir, &blowup));
     }
-    save_checkpoint(out_dir, &world, stepper.state(), &mut progress, &totals)?;
+    save_checkpoint(out_dir, &world, stepper.as_mut(), &mut progress, &mut totals)?;
     let wall_seconds = started.elapsed().as_secs_f64();
     let backend = stepper.describe();
     let s = stepper.state();

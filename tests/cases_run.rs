@@ -6,6 +6,8 @@ use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+mod support;
+
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("granflow-cases-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -276,5 +278,63 @@ fn resume_refuses_a_time_series_of_other_columns() {
     assert!(stderr.contains("timeseries.csv: its columns are not those this granflow writes"), "{stderr}");
     let after: Vec<Vec<u8>> = files.iter().map(|f| std::fs::read(out.join(f)).unwrap()).collect();
     assert!(before == after, "a refused resume changed the run's files");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// The columns of a time series, by name, each a column of numbers.
+fn columns(csv: &Path) -> std::collections::HashMap<String, Vec<f64>> {
+    let text = std::fs::read_to_string(csv).unwrap();
+    let mut lines = text.lines();
+    let names: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    names.iter().enumerate().map(|(k, n)| (n.to_string(), rows.iter().map(|r| r[k]).collect())).collect()
+}
+
+/// Every row of the time series holds the totals up to its own time on the GPU as on the CPU: the
+/// GPU stepper hands over the work and impacts it reads back with the state before the row is
+/// written (it used to write them one output late, and checkpoints saved the stale totals, so a
+/// resumed run lost an interval's dissipation). Eight beads fall onto a plate and bounce:
+/// each row's dissipated energy within 1e-4 of the CPU's (they differ in the last bits of f32
+/// only), the impacts equal, and the last row equal to the summary the run prints.
+#[test]
+fn gpu_time_series_rows_are_current() {
+    if support::gpu_or_skip().is_none() {
+        return;
+    }
+    let dir = scratch("gpu-rows");
+    let case = json!({
+        "domain": {"min": [0.0, 0.0, 0.0], "max": [0.05, 0.05, 0.05]},
+        "time": {"end_time": 0.04, "output_interval": 0.01},
+        "materials": {"ore": {"density": 3000, "normal_model": {"type": "linear", "stiffness": 1e4}, "restitution": 0.4, "friction": 0.3}},
+        "wall_materials": {"steel": {"normal_model": {"type": "linear", "stiffness": 1e4}, "restitution": 0.4, "friction": 0.3}},
+        "particle_sets": [{"name": "beads", "material": "ore", "size": {"type": "constant", "diameter": 0.006},
+                           "fill": {"min": [0.01, 0.01, 0.001], "max": [0.0232, 0.0232, 0.0142], "spacing": 0.0066}}],
+        "walls": [{"name": "floor", "material": "steel", "shape": {"type": "plane", "point": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0]}}]
+    });
+    let case = write_case(&dir, &case);
+    let mut series = Vec::new();
+    for backend in ["cpu", "gpu"] {
+        let out = dir.join(backend);
+        let (ok, stdout, e) =
+            granflow(&["run", case.to_str().unwrap(), "--out", out.to_str().unwrap(), "--backend", backend]);
+        assert!(ok, "{e}");
+        let table = columns(&out.join("timeseries.csv"));
+        let summary = stdout.lines().find(|l| l.starts_with("done:")).unwrap_or_else(|| panic!("{stdout}"));
+        let impacts = summary.split(" wall impacts").next().unwrap().rsplit(' ').next().unwrap();
+        let dissipated = summary.split(" J dissipated").next().unwrap().rsplit(' ').next().unwrap();
+        assert_eq!(table["wall_impacts"].last().unwrap().to_string(), impacts, "{backend}: {summary}");
+        let last = *table["dissipated_J"].last().unwrap();
+        assert!((last / dissipated.parse::<f64>().unwrap() - 1.0).abs() < 1e-4, "{backend}: {last} J, {summary}");
+        series.push(table);
+    }
+    let (cpu, gpu) = (&series[0], &series[1]);
+    assert_eq!(cpu["time_s"].len(), 5);
+    assert_eq!(cpu["wall_impacts"], gpu["wall_impacts"]);
+    // The lower layer lands before the row at 0.02 s, and every bead by the end.
+    let impacts = &cpu["wall_impacts"];
+    assert!(impacts[2] > 0.0 && impacts[4] >= 8.0, "impacts by row: {impacts:?}");
+    for (row, (c, g)) in cpu["dissipated_J"].iter().zip(&gpu["dissipated_J"]).enumerate() {
+        assert!((g - c).abs() <= 1e-4 * c.abs(), "row {row}: dissipated cpu {c} J, gpu {g} J");
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }
