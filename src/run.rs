@@ -416,7 +416,8 @@ fn drive(
         Ok(())
     };
     // Frames follow a fixed schedule k × output_interval, each at the first step reaching it.
-    let next_output = |p: &Progress| p.frame_times.len() as f64 * world.timing.output_interval - 0.5 * dt;
+    let next_output =
+        |p: &Progress| (p.frame_times.len() - p.unscheduled_frames) as f64 * world.timing.output_interval - 0.5 * dt;
     if progress.frame_times.is_empty() {
         output(stepper.as_mut(), &mut totals, &mut progress, &mut series, &mut pvd)?;
         // A checkpoint at the start too: a run stopped before its first interval can be resumed.
@@ -467,6 +468,13 @@ fn drive(
         }
     }
     bar.finish_and_clear();
+    // A run that reached its end writes its last state, also where the end is off the schedule.
+    let time = stepper.clock().time;
+    let written = progress.frame_times.last().is_some_and(|&t| t >= time - 0.5 * dt);
+    if time >= world.timing.end_time - 0.5 * dt && !written {
+        output(stepper.as_mut(), &mut totals, &mut progress, &mut series, &mut pvd)?;
+        progress.unscheduled_frames += 1;
+    }
     stepper.report_pending(&mut totals);
     if let Some(blowup) = stepper.take_stop() {
         return Err(stopped(&mut log, out_dir, &blowup));

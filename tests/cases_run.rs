@@ -290,10 +290,52 @@ fn columns(csv: &Path) -> std::collections::HashMap<String, Vec<f64>> {
     names.iter().enumerate().map(|(k, n)| (n.to_string(), rows.iter().map(|r| r[k]).collect())).collect()
 }
 
+/// A run whose end time is no multiple of the output interval ends with a row and a frame of its
+/// last state; resumed beyond it (the end raised in `DIR/case.json`), the outputs keep to the
+/// schedule: rows at 0, 0.01, 0.02, 0.025 s, then 0.03, 0.04, 0.045 s (each within half a step).
+#[test]
+fn the_last_state_is_written_off_the_schedule() {
+    let dir = scratch("end-off-schedule");
+    let mut case = dropped_beads();
+    case["time"]["end_time"] = json!(0.025);
+    let case = write_case(&dir, &case);
+    let out = dir.join("out");
+    let (ok, _, e) = granflow(&["run", case.to_str().unwrap(), "--out", out.to_str().unwrap(), "--backend", "cpu"]);
+    assert!(ok, "{e}");
+    let copy = out.join("case.json");
+    let mut raised: Value = serde_json::from_str(&std::fs::read_to_string(&copy).unwrap()).unwrap();
+    raised["time"]["end_time"] = json!(0.045);
+    std::fs::write(&copy, serde_json::to_string_pretty(&raised).unwrap()).unwrap();
+    let (ok, _, e) = granflow(&["run", "--resume", out.to_str().unwrap(), "--backend", "cpu"]);
+    assert!(ok, "{e}");
+    let times = &columns(&out.join("timeseries.csv"))["time_s"];
+    let expected = [0.0, 0.01, 0.02, 0.025, 0.03, 0.04, 0.045];
+    assert_eq!(times.len(), expected.len(), "rows at {times:?}");
+    let dt = 8.1837e-6; // granflow check: 0.02 of the contact duration
+    for (t, e) in times.iter().zip(expected) {
+        assert!((t - e).abs() <= 0.5 * dt, "rows at {times:?}");
+    }
+    assert!(out.join("vtk/particles_000006.vtp").exists() && !out.join("vtk/particles_000007.vtp").exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Eight 6 mm beads on a lattice just above a floor, which they fall onto and bounce on.
+fn dropped_beads() -> Value {
+    json!({
+        "domain": {"min": [0.0, 0.0, 0.0], "max": [0.05, 0.05, 0.05]},
+        "time": {"end_time": 0.04, "output_interval": 0.01},
+        "materials": {"ore": {"density": 3000, "normal_model": {"type": "linear", "stiffness": 1e4}, "restitution": 0.4, "friction": 0.3}},
+        "wall_materials": {"steel": {"normal_model": {"type": "linear", "stiffness": 1e4}, "restitution": 0.4, "friction": 0.3}},
+        "particle_sets": [{"name": "beads", "material": "ore", "size": {"type": "constant", "diameter": 0.006},
+                           "fill": {"min": [0.01, 0.01, 0.001], "max": [0.0232, 0.0232, 0.0142], "spacing": 0.0066}}],
+        "walls": [{"name": "floor", "material": "steel", "shape": {"type": "plane", "point": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0]}}]
+    })
+}
+
 /// Every row of the time series holds the totals up to its own time on the GPU as on the CPU: the
 /// GPU stepper hands over the work and impacts it reads back with the state before the row is
 /// written (it used to write them one output late, and checkpoints saved the stale totals, so a
-/// resumed run lost an interval's dissipation). Eight beads fall onto a plate and bounce:
+/// resumed run lost an interval's dissipation). `dropped_beads` on both steppers:
 /// each row's dissipated energy within 1e-4 of the CPU's (they differ in the last bits of f32
 /// only), the impacts equal, and the last row equal to the summary the run prints.
 #[test]
@@ -302,16 +344,7 @@ fn gpu_time_series_rows_are_current() {
         return;
     }
     let dir = scratch("gpu-rows");
-    let case = json!({
-        "domain": {"min": [0.0, 0.0, 0.0], "max": [0.05, 0.05, 0.05]},
-        "time": {"end_time": 0.04, "output_interval": 0.01},
-        "materials": {"ore": {"density": 3000, "normal_model": {"type": "linear", "stiffness": 1e4}, "restitution": 0.4, "friction": 0.3}},
-        "wall_materials": {"steel": {"normal_model": {"type": "linear", "stiffness": 1e4}, "restitution": 0.4, "friction": 0.3}},
-        "particle_sets": [{"name": "beads", "material": "ore", "size": {"type": "constant", "diameter": 0.006},
-                           "fill": {"min": [0.01, 0.01, 0.001], "max": [0.0232, 0.0232, 0.0142], "spacing": 0.0066}}],
-        "walls": [{"name": "floor", "material": "steel", "shape": {"type": "plane", "point": [0.0, 0.0, 0.0], "normal": [0.0, 0.0, 1.0]}}]
-    });
-    let case = write_case(&dir, &case);
+    let case = write_case(&dir, &dropped_beads());
     let mut series = Vec::new();
     for backend in ["cpu", "gpu"] {
         let out = dir.join(backend);

@@ -32,6 +32,9 @@ struct Header {
     totals: Totals,
     /// Simulated times of the frames written so far, so outputs continue their series.
     frame_times: Vec<f64>,
+    /// Of them, those off the output schedule (`Progress::unscheduled_frames`).
+    #[serde(default)]
+    unscheduled_frames: usize,
 }
 
 /// What a resumed run needs besides the state.
@@ -40,6 +43,9 @@ pub struct Progress {
     pub totals: Totals,
     /// Times of the output frames written so far (frame k is `particles_k.vtp`).
     pub frame_times: Vec<f64>,
+    /// How many of them are off the output schedule: the last state of a run whose end time is
+    /// no multiple of the output interval (a run resumed beyond it keeps to the schedule).
+    pub unscheduled_frames: usize,
 }
 
 pub fn write(
@@ -63,6 +69,7 @@ pub fn write(
         overflow: state.overflow,
         totals: progress.totals.clone(),
         frame_times: progress.frame_times.clone(),
+        unscheduled_frames: progress.unscheduled_frames,
     };
     let json = serde_json::to_vec(&header).map_err(io::Error::other)?;
     let p = &state.particles;
@@ -156,5 +163,12 @@ pub fn read(path: &Path, contact_slots: usize, wall_slots: usize) -> io::Result<
         max_overlap_ratio: 0.0,
         elastic_energy: 0.0,
     };
-    Ok((state, Progress { totals: header.totals, frame_times: header.frame_times }))
+    Ok((
+        state,
+        Progress {
+            totals: header.totals,
+            frame_times: header.frame_times,
+            unscheduled_frames: header.unscheduled_frames,
+        },
+    ))
 }
