@@ -90,6 +90,9 @@ fn check(case: &Path) -> Result<()> {
     let world = granflow::world::load(case)?;
     let t = &world.timing;
     println!("case {} is valid", case.display());
+    if !world.case.name.is_empty() {
+        println!("name             {}", world.case.name);
+    }
     println!("time step        {:.4e} s ({})", t.dt, t.dt_reason);
     println!("critical time    {:.4e} s ({:.1} steps per critical time)", t.critical_time, t.critical_time / t.dt);
     println!("steps            {} to t = {} s", t.steps_between(0.0, t.end_time), t.end_time);

@@ -337,6 +337,9 @@ fn drive(
     };
     eprintln!("{backend_line}");
     log.line(&format!("granflow {} — case {}", env!("CARGO_PKG_VERSION"), world.file));
+    if !world.case.name.is_empty() {
+        log.line(&format!("name: {}", world.case.name));
+    }
     log.line(&format!("backend: {}", stepper.describe()));
     log.line(&format!("dt = {:.4e} s ({})", world.timing.dt, world.timing.dt_reason));
     for w in &world.warnings {
@@ -534,8 +537,12 @@ fn stopped(log: &mut Log, out_dir: &Path, blowup: &crate::stepper::Blowup) -> an
     }
     let kept = if out_dir.join(CHECKPOINT).exists() {
         format!(
-            "The last checkpoint, {}, is kept: fix the case and continue with --resume.",
-            out_dir.join(CHECKPOINT).display()
+            "The last checkpoint, {}, is kept: fix the run's copy of the case, {} (a resume reads it, not the \
+             original), and continue with `granflow run --resume {}`; or fix the original and rerun it with \
+             --overwrite.",
+            out_dir.join(CHECKPOINT).display(),
+            out_dir.join("case.json").display(),
+            out_dir.display()
         )
     } else {
         "No checkpoint had been written yet.".to_string()

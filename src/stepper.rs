@@ -362,7 +362,8 @@ pub fn check_blowup(
                 BLOWUP_OVERLAP * 100.0
             ),
             advice: format!(
-                "The contact is too soft for its impact speed: {:.3e} {unit} now, at least {needed:.3e} keeps overlaps under 5 %. \
+                "The contact is too soft for its impact speed: {:.3e} {unit} now; this impact needs at least {needed:.3e} to stay \
+                 under 5 % (faster impacts elsewhere need more). \
                  If the stiffness is right, the time step may be too large (dt = {dt:.3e} s; try {:.3e} s).",
                 table.normal_stiffness,
                 dt * 0.5

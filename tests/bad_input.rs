@@ -241,13 +241,15 @@ fn square(lo: f32, hi: f32, z: f32) -> [Triangle; 2] {
 fn base_case_checks_and_runs() {
     let s = Scratch::new("base_case_checks_and_runs");
     let stdout = accepted_in(&s, &base_case());
-    assert!(stdout.contains("is valid"), "{stdout}");
+    assert!(stdout.contains("is valid\nname             bad input base\n"), "{stdout}");
     let case_path = s.case(&base_case());
     let out = s.out();
     let o = granflow(&run_args(case_path.to_str().unwrap(), out.to_str().unwrap()));
     assert!(o.status.success(), "the base case failed to run:\n{}", text(&o.stderr));
     assert!(out.join("checkpoint.bin").exists());
     assert!(out.join("timeseries.csv").exists());
+    let log = std::fs::read_to_string(out.join("log.txt")).unwrap();
+    assert!(log.contains("\nname: bad input base\n"), "{log}");
 }
 
 /// A particle whose velocity turns non-finite stops the step with its id, where it is, what it
@@ -1122,7 +1124,7 @@ fn text_that_is_no_stl() {
         json!([1000.0, 0.0, 0.0]),
     );
     let stdout = accepted_in(&s, &case);
-    assert!(stdout.contains("walls[1] (`chute`) lies entirely outside the domain"), "{stdout}");
+    assert!(stdout.contains("walls[1] (`chute`) lies entirely outside the domain, from (1000"), "{stdout}");
 }
 
 #[test]
@@ -1256,6 +1258,9 @@ fn blow_up_keeps_the_earlier_checkpoint() {
         saved > 0.0 && saved < time,
         "the checkpoint (t = {saved} s) is not from before the blow-up (t = {time} s)"
     );
+    // A resume reads the run's copy of the case: the advice says which file to fix.
+    let copy = s.out().join("case.json");
+    assert!(stderr.contains(&format!("fix the run's copy of the case, {}", copy.display())), "{stderr}");
 }
 
 /// The simulated time of the checkpoint in `s`'s run directory (`stderr`: the run's, for failures).

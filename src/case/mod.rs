@@ -35,7 +35,7 @@ pub type Vec3 = [f64; 3];
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Case {
-    /// Free text shown in reports.
+    /// Free text, printed by `granflow check` and at the head of the run log.
     #[serde(default)]
     pub name: String,
     pub domain: Domain,

@@ -244,9 +244,15 @@ pub fn build(walls: &[Wall], ctx: &WallContext, warnings: &mut Vec<String>) -> R
                     .fold((Vec3::MAX, Vec3::MIN), |(lo, hi), v| (lo.min(*v), hi.max(*v)));
                 if hi.cmplt(ctx.domain_min).any() || lo.cmpgt(ctx.domain_max).any() {
                     warnings.push(format!(
-                        "walls[{index}] (`{}`) lies entirely outside the domain, from {lo:?} to {hi:?} m: no particle \
+                        "walls[{index}] (`{}`) lies entirely outside the domain, from ({}, {}, {}) to ({}, {}, {}) m: no particle \
                          can touch it; check its transform",
-                        wall.name
+                        wall.name,
+                        lo.x,
+                        lo.y,
+                        lo.z,
+                        hi.x,
+                        hi.y,
+                        hi.z
                     ));
                 }
                 if loaded.degenerate > 0 {
