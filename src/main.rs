@@ -132,43 +132,68 @@ fn check(case: &Path) -> Result<()> {
         bound.total(),
         granflow::gpu::loop_budget::LLVMPIPE_LOOP_PASSES
     );
-    for (i, name) in world.material_names.iter().enumerate() {
-        let n = world.material_names.len();
-        let p = &world.contacts.particle[i * n + i];
-        println!(
-            "pair {name}-{name}: e = {}, damping ratio {:.4}, μ = {}, μ_r = {}{}",
-            p.restitution,
-            p.damping_ratio,
-            p.friction,
-            p.rolling_friction,
-            match p.bridge_law {
-                granflow::layout::BRIDGE_WILLETT =>
-                    format!(", Willett bridges (θ = {:.1}°)", p.contact_angle.to_degrees()),
-                granflow::layout::BRIDGE_TOROIDAL =>
-                    format!(", toroidal bridges (θ = {:.1}°)", p.contact_angle.to_degrees()),
-                _ => String::new(),
+    // Every resolved pair, particle-particle and particle-wall, as the steppers use it.
+    let describe = |p: &granflow::layout::ContactParams| {
+        let bridges = match p.bridge_law {
+            granflow::layout::BRIDGE_WILLETT => format!(", Willett bridges (θ = {:.1}°)", p.contact_angle.to_degrees()),
+            granflow::layout::BRIDGE_TOROIDAL => {
+                format!(", toroidal bridges (θ = {:.1}°)", p.contact_angle.to_degrees())
             }
-        );
+            _ => String::new(),
+        };
+        let stiffness = if p.model == granflow::layout::MODEL_HERTZ { "E*" } else { "k_n" };
+        format!(
+            "{stiffness} = {:.4e}, e = {}, damping ratio {:.4}, μ = {}, μ_r = {}{bridges}",
+            p.normal_stiffness, p.restitution, p.damping_ratio, p.friction, p.rolling_friction
+        )
+    };
+    let (n, n_wall) = (world.material_names.len(), world.wall_material_names.len());
+    for (i, a) in world.material_names.iter().enumerate() {
+        for (j, b) in world.material_names.iter().enumerate().skip(i) {
+            println!("pair {a}-{b}: {}", describe(&world.contacts.particle[i * n + j]));
+        }
+        for (j, wall) in world.wall_material_names.iter().enumerate() {
+            println!("pair {a}-{wall} (wall): {}", describe(&world.contacts.wall[i * n_wall + j]));
+        }
     }
     // The contact duration of the linear model does not depend on the speed; Hertz's does, and
-    // 1 m/s is LIGGGHTS' and EDEM's usual characteristic velocity.
+    // 1 m/s is LIGGGHTS' and EDEM's usual characteristic velocity. A peak overlap beyond the 5 %
+    // at which a run stops is warned about, for the sphere-sphere and the sphere-wall pairs.
+    let mut warnings = world.warnings.clone();
     for kind in &world.kinds {
         use granflow::physics::restitution::{NormalModel, impact_profile};
-        let n = world.material_names.len();
-        let p = &world.contacts.particle[kind.material as usize * n + kind.material as usize];
+        let m = kind.material as usize;
         let r = kind.min_radius();
-        let m = kind.mass(r);
-        let model = if p.model == granflow::layout::MODEL_HERTZ { NormalModel::Hertz } else { NormalModel::Linear };
-        let impact = impact_profile(model, p.damping_ratio as f64, 0.5 * m, p.normal_stiffness as f64, 0.5 * r, 1.0);
+        let mass = kind.mass(r);
+        let impact = |p: &granflow::layout::ContactParams, m_eff: f64, r_eff: f64| {
+            let model = if p.model == granflow::layout::MODEL_HERTZ { NormalModel::Hertz } else { NormalModel::Linear };
+            impact_profile(model, p.damping_ratio as f64, m_eff, p.normal_stiffness as f64, r_eff, 1.0)
+        };
+        let pair = impact(&world.contacts.particle[m * n + m], 0.5 * mass, 0.5 * r);
         println!(
             "contact `{}`: two of the smallest spheres meeting at 1 m/s touch for {:.4e} s ({:.1} steps), peak overlap {:.2} % of the radius",
             kind.name,
-            impact.contact_time,
-            impact.contact_time / t.dt,
-            100.0 * impact.max_overlap / r
+            pair.contact_time,
+            pair.contact_time / t.dt,
+            100.0 * pair.max_overlap / r
         );
+        let walls = world.wall_material_names.iter().enumerate().map(|(j, wall)| {
+            (format!("on wall material `{wall}`"), impact(&world.contacts.wall[m * n_wall + j], mass, r))
+        });
+        for (what, profile) in std::iter::once(("meeting each other".to_string(), pair)).chain(walls) {
+            let percent = 100.0 * profile.max_overlap / r;
+            if percent > 100.0 * granflow::stepper::BLOWUP_OVERLAP as f64 {
+                warnings.push(format!(
+                    "`{}`: the smallest spheres {what} at 1 m/s overlap {percent:.2} % of their radius, beyond the \
+                     {:.0} % at which a run stops: raise the stiffness (or Young's modulus), unless impacts are \
+                     much slower",
+                    kind.name,
+                    100.0 * granflow::stepper::BLOWUP_OVERLAP
+                ));
+            }
+        }
     }
-    for w in &world.warnings {
+    for w in &warnings {
         println!("warning: {w}");
     }
     Ok(())

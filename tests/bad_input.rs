@@ -342,6 +342,32 @@ fn check_gives_the_contact_duration() {
     assert!((duration(&hertz) / expected - 1.0).abs() < 1e-4, "{hertz}\nexpected {expected:.5e} s");
 }
 
+/// `granflow check` lists every resolved pair, particle-particle and particle-wall, and warns where
+/// the smallest spheres meeting at 1 m/s would overlap beyond the 5 % at which a run stops. Without
+/// damping (e = 1) the linear model's peak overlap is v sqrt(m*/k): a stiffness giving two spheres
+/// (m* = m/2) 4 % of the radius gives a sphere on a wall (m* = m) 4 √2 = 5.66 %, warned about there
+/// only.
+#[test]
+fn check_lists_pairs_and_warns_of_deep_overlaps() {
+    let r = 0.5 * DIAMETER;
+    let mass = GLASS_DENSITY * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+    let stiffness = 0.5 * mass / (0.04 * r).powi(2);
+    let mut case = base_case();
+    for material in ["/materials/glass", "/wall_materials/steel"] {
+        set(&mut case, &format!("{material}/restitution"), json!(1.0));
+        set(&mut case, &format!("{material}/normal_model/stiffness"), json!(stiffness));
+    }
+    let stdout = expect_accepted("check_lists_pairs", case);
+    assert!(stdout.contains("pair glass-glass: k_n = "), "{stdout}");
+    assert!(stdout.contains("pair glass-steel (wall): k_n = "), "{stdout}");
+    assert!(stdout.contains("peak overlap 4.00 % of the radius"), "{stdout}");
+    assert!(!stdout.contains("meeting each other at 1 m/s overlap"), "{stdout}");
+    assert!(
+        stdout.contains("warning: `beads`: the smallest spheres on wall material `steel` at 1 m/s overlap 5.66 % of their radius, beyond the 5 %"),
+        "{stdout}"
+    );
+}
+
 // ---------------------------------------------------------------------------------------------
 // Schema errors (parsing)
 // ---------------------------------------------------------------------------------------------
