@@ -191,6 +191,26 @@ fn remove_beyond_checkpoint(out_dir: &Path, frames: u64) -> Result<()> {
     Ok(())
 }
 
+/// Removes the files a run writes in `vtk` (particle frames, wall meshes, their temporary files),
+/// and nothing else: a user's own files there (a ParaView state, notes) stay.
+fn remove_vtk_outputs(vtk: &Path) -> Result<()> {
+    let Ok(entries) = std::fs::read_dir(vtk) else {
+        return Ok(());
+    };
+    crate::output::atomic::remove_stale_temp_files(vtk)?;
+    for entry in entries {
+        let path = entry?.path();
+        let name = path.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+        let frame = name.strip_prefix("particles_").and_then(|n| n.strip_suffix(".vtp"));
+        let is_frame = frame.is_some_and(|n| n.len() >= 6 && n.bytes().all(|b| b.is_ascii_digit()));
+        let is_wall = name.starts_with("wall_") && name.ends_with(".vtp");
+        if (is_frame || is_wall) && path.is_file() {
+            std::fs::remove_file(&path).with_context(|| format!("cannot remove {}", path.display()))?;
+        }
+    }
+    Ok(())
+}
+
 /// Writes the checkpoint of the stepper's state, with the totals recorded up to it (what a GPU
 /// stepper read back with the state included).
 fn save_checkpoint(
@@ -244,7 +264,7 @@ pub fn run_case(case_path: &Path, out_dir: &Path, opts: &RunOptions) -> Result<R
         for file in [CHECKPOINT, "timeseries.csv", "log.txt", "particles.pvd", RUN_RECORD] {
             let _ = std::fs::remove_file(out_dir.join(file));
         }
-        let _ = std::fs::remove_dir_all(out_dir.join("vtk"));
+        remove_vtk_outputs(&out_dir.join("vtk"))?;
         crate::output::atomic::remove_stale_temp_files(out_dir)?;
     }
     std::fs::create_dir_all(out_dir.join("vtk"))

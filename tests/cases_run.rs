@@ -319,6 +319,28 @@ fn the_last_state_is_written_off_the_schedule() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// `--overwrite` replaces what the earlier run wrote, a stale frame beyond the new run's included,
+/// and nothing of the user's: a file of their own in `vtk/` stays.
+#[test]
+fn overwrite_keeps_the_users_files() {
+    let dir = scratch("overwrite");
+    let case = write_case(&dir, &dropped_beads());
+    let out = dir.join("out");
+    let args = ["run", case.to_str().unwrap(), "--out", out.to_str().unwrap(), "--backend", "cpu", "--until", "0.01"];
+    let (ok, _, e) = granflow(&args);
+    assert!(ok, "{e}");
+    std::fs::write(out.join("vtk/particles_000099.vtp"), "stale").unwrap();
+    std::fs::write(out.join("vtk/view.pvsm"), "the user's ParaView state").unwrap();
+    let (ok, _, e) = granflow(&[&args[..], &["--overwrite"]].concat());
+    assert!(ok, "{e}");
+    assert!(!out.join("vtk/particles_000099.vtp").exists(), "a stale frame survived --overwrite");
+    for written in ["vtk/particles_000000.vtp", "vtk/particles_000001.vtp", "vtk/wall_00_floor.vtp"] {
+        assert!(out.join(written).exists(), "{written} is missing after --overwrite");
+    }
+    assert_eq!(std::fs::read_to_string(out.join("vtk/view.pvsm")).unwrap(), "the user's ParaView state");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 /// Eight 6 mm beads on a lattice just above a floor, which they fall onto and bounce on.
 fn dropped_beads() -> Value {
     json!({
