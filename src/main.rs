@@ -6,6 +6,8 @@ use granflow::run::{Backend, RunOptions};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 #[derive(Parser)]
 #[command(name = "granflow", version, about = "GPU discrete element simulation of industrial granular flow")]
@@ -229,6 +231,23 @@ fn info() {
     println!("cpu: {} threads", std::thread::available_parallelism().map_or(1, |n| n.get()));
 }
 
+/// A flag Ctrl-C or SIGTERM sets, so that a run ends after its current step with a checkpoint; a
+/// second signal ends the process at once.
+fn stop_on_signal() -> Arc<AtomicBool> {
+    let flag = Arc::new(AtomicBool::new(false));
+    let set = flag.clone();
+    let installed = ctrlc::set_handler(move || {
+        if set.swap(true, Ordering::Relaxed) {
+            std::process::exit(130);
+        }
+        eprintln!("\nstopping after this step with a checkpoint (press Ctrl-C again to quit at once)");
+    });
+    if let Err(e) = installed {
+        eprintln!("warning: Ctrl-C will end the run without a checkpoint: {e}");
+    }
+    flag
+}
+
 fn main() -> ExitCode {
     if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
         // Mesa's drivers complain on stderr without it on headless machines; nothing reads it.
@@ -238,7 +257,14 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run { case, out, resume, backend, until, threads, overwrite } => {
-            let opts = RunOptions { backend, until, threads, progress: std::io::stderr().is_terminal(), overwrite };
+            let opts = RunOptions {
+                backend,
+                until,
+                threads,
+                progress: std::io::stderr().is_terminal(),
+                overwrite,
+                stop_request: Some(stop_on_signal()),
+            };
             let summary = match resume {
                 Some(dir) => granflow::run::resume(&dir, &opts),
                 None => granflow::run::run_case(&case.unwrap(), &out.unwrap(), &opts),
@@ -265,7 +291,12 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::FAILURE
+            // 128 + SIGINT, as a shell reports a command Ctrl-C ended.
+            if e.downcast_ref::<granflow::run::Interrupted>().is_some() {
+                ExitCode::from(130)
+            } else {
+                ExitCode::FAILURE
+            }
         }
     }
 }

@@ -14,6 +14,7 @@ use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, Serialize, Deserialize)]
@@ -33,6 +34,19 @@ pub struct RunOptions {
     pub progress: bool,
     /// Replace the outputs of an earlier run in the same directory.
     pub overwrite: bool,
+    /// Set (by Ctrl-C or SIGTERM) to end the run after its current step with a checkpoint.
+    pub stop_request: Option<Arc<AtomicBool>>,
+}
+
+/// The error of a run stopped by `RunOptions::stop_request`; its checkpoint holds the last step.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "interrupted at t = {time:.6} s (step {step}): the checkpoint holds this step; continue with `granflow run --resume {dir}`"
+)]
+pub struct Interrupted {
+    pub time: f64,
+    pub step: u64,
+    pub dir: String,
 }
 
 /// Written once per output directory: where the case came from, so `--resume` finds its files.
@@ -484,6 +498,15 @@ fn drive(
         if time >= next_checkpoint - 0.5 * dt {
             save_checkpoint(out_dir, &world, stepper.as_mut(), &mut progress, &mut totals)?;
             next_checkpoint += world.timing.checkpoint_interval;
+        }
+        if opts.stop_request.as_ref().is_some_and(|r| r.load(Ordering::Relaxed)) {
+            bar.abandon();
+            save_checkpoint(out_dir, &world, stepper.as_mut(), &mut progress, &mut totals)?;
+            let clock = stepper.clock();
+            let interrupted = Interrupted { time: clock.time, step: clock.step, dir: out_dir.display().to_string() };
+            log.line(&format!("error: {interrupted}"));
+            log.flush()?;
+            return Err(interrupted.into());
         }
         bar.inc(1);
         if stepper.clock().step % 50 == 0 {

@@ -341,6 +341,53 @@ fn overwrite_keeps_the_users_files() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// Ctrl-C (SIGINT) ends a run after its current step with a checkpoint of that step, a line in
+/// the log and exit status 130; resumed, the run ends as an uninterrupted one does: time series,
+/// `.pvd` and checkpoint byte for byte.
+#[test]
+fn an_interrupted_run_resumes_to_the_same_state() {
+    let dir = scratch("interrupt");
+    let mut case = dropped_beads();
+    case["time"]["end_time"] = json!(1.2);
+    case["time"]["output_interval"] = json!(0.05);
+    let case = write_case(&dir, &case);
+    let (straight, cut) = (dir.join("straight"), dir.join("cut"));
+    let run = |out: &Path| {
+        Command::new(env!("CARGO_BIN_EXE_granflow"))
+            .args(["run", case.to_str().unwrap(), "--out", out.to_str().unwrap(), "--backend", "cpu"])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    assert!(run(&straight).wait().unwrap().success());
+    let child = run(&cut);
+    // Interrupt once the run is under way (its row at 0.05 s is written).
+    let rows = || std::fs::read_to_string(cut.join("timeseries.csv")).map_or(0, |t| t.lines().count());
+    let started = std::time::Instant::now();
+    while rows() < 3 && started.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let kill = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(kill.success());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(130), "{stderr}");
+    let line =
+        stderr.lines().find(|l| l.starts_with("error: interrupted at t = ")).unwrap_or_else(|| panic!("{stderr}"));
+    let log = std::fs::read_to_string(cut.join("log.txt")).unwrap();
+    assert!(log.ends_with(&format!("{}\n", line)), "the log does not end with the interruption:\n{log}");
+    let (ok, _, e) = granflow(&["run", "--resume", cut.to_str().unwrap(), "--backend", "cpu"]);
+    assert!(ok, "{e}");
+    for file in ["timeseries.csv", "particles.pvd", "checkpoint.bin"] {
+        assert!(
+            std::fs::read(straight.join(file)).unwrap() == std::fs::read(cut.join(file)).unwrap(),
+            "{file} differs"
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 /// Eight 6 mm beads on a lattice just above a floor, which they fall onto and bounce on.
 fn dropped_beads() -> Value {
     json!({
