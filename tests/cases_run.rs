@@ -406,7 +406,8 @@ fn dropped_beads() -> Value {
 /// written (it used to write them one output late, and checkpoints saved the stale totals, so a
 /// resumed run lost an interval's dissipation). `dropped_beads` on both steppers:
 /// each row's dissipated energy within 1e-4 of the CPU's (they differ in the last bits of f32
-/// only), the impacts equal, and the last row equal to the summary the run prints.
+/// only) and its deepest overlap within 1e-3, the impacts equal, and the last row equal to the
+/// summary the run prints.
 #[test]
 fn gpu_time_series_rows_are_current() {
     if support::gpu_or_skip().is_none() {
@@ -437,6 +438,11 @@ fn gpu_time_series_rows_are_current() {
     assert!(impacts[2] > 0.0 && impacts[4] >= 8.0, "impacts by row: {impacts:?}");
     for (row, (c, g)) in cpu["dissipated_J"].iter().zip(&gpu["dissipated_J"]).enumerate() {
         assert!((g - c).abs() <= 1e-4 * c.abs(), "row {row}: dissipated cpu {c} J, gpu {g} J");
+    }
+    // The overlap column is the last step's on both (the GPU's deepest since its last read-back
+    // serves its blow-up check only).
+    for (row, (c, g)) in cpu["max_overlap_per_radius"].iter().zip(&gpu["max_overlap_per_radius"]).enumerate() {
+        assert!((g - c).abs() <= 1e-3 * c.abs(), "row {row}: max overlap/radius cpu {c}, gpu {g}");
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }

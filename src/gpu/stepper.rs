@@ -409,6 +409,9 @@ impl GpuStepper {
             // The last step's summaries, with the overflows and deepest overlaps of every step
             // since the last synchronisation, as the CPU sees them step by step.
             let extremes: Vec<[u32; 4]> = ctx.read(&d.extremes, n).map_err(read)?;
+            // The state, as the CPU's, holds the last step's deepest overlap; the deepest since the
+            // last synchronisation is for the blow-up check.
+            let last_step_deepest = summaries.iter().map(|s| s.max_overlap_ratio).fold(0.0f32, f32::max);
             for (s, e) in summaries.iter_mut().zip(&extremes) {
                 s.contact_overflow = e[0];
                 s.wall_overflow = e[1];
@@ -463,6 +466,7 @@ impl GpuStepper {
             self.device_ahead = false;
             let totals = PassTotals::of(&self.state.particles, &summaries);
             self.state.absorb(&totals);
+            self.state.max_overlap_ratio = last_step_deepest;
             self.absorb_binning(&binning, self.steps_since_sync)?;
             check_blowup(&self.world, &self.state, &summaries, &totals)?;
         }
