@@ -226,15 +226,20 @@ fn remove_vtk_outputs(vtk: &Path) -> Result<()> {
 }
 
 /// Writes the checkpoint of the stepper's state, with the totals recorded up to it (what a GPU
-/// stepper read back with the state included).
+/// stepper read back with the state included). A state the read-back finds broken is not written:
+/// the run stops with the checkpoint before it kept (`log` says why).
 fn save_checkpoint(
     out_dir: &Path,
     world: &World,
     stepper: &mut dyn Stepper,
     progress: &mut Progress,
     totals: &mut Totals,
+    log: &mut Log,
 ) -> Result<()> {
     stepper.report_pending(totals);
+    if let Some(blowup) = stepper.take_stop() {
+        return Err(stopped(log, out_dir, &blowup));
+    }
     progress.totals = totals.clone();
     let state = stepper.state();
     checkpoint::write(&out_dir.join(CHECKPOINT), state, world.contact_slots(), world.wall_slots(), progress)?;
@@ -458,7 +463,7 @@ fn drive(
     if progress.frame_times.is_empty() {
         output(stepper.as_mut(), &mut totals, &mut progress, &mut series, &mut pvd)?;
         // A checkpoint at the start too: a run stopped before its first interval can be resumed.
-        save_checkpoint(out_dir, &world, stepper.as_mut(), &mut progress, &mut totals)?;
+        save_checkpoint(out_dir, &world, stepper.as_mut(), &mut progress, &mut totals, &mut log)?;
     }
     log.flush()?;
     // In the loop the stepper is asked only for its clock: a GPU stepper synchronises with the
@@ -496,12 +501,12 @@ fn drive(
             }
         }
         if time >= next_checkpoint - 0.5 * dt {
-            save_checkpoint(out_dir, &world, stepper.as_mut(), &mut progress, &mut totals)?;
+            save_checkpoint(out_dir, &world, stepper.as_mut(), &mut progress, &mut totals, &mut log)?;
             next_checkpoint += world.timing.checkpoint_interval;
         }
         if opts.stop_request.as_ref().is_some_and(|r| r.load(Ordering::Relaxed)) {
             bar.abandon();
-            save_checkpoint(out_dir, &world, stepper.as_mut(), &mut progress, &mut totals)?;
+            save_checkpoint(out_dir, &world, stepper.as_mut(), &mut progress, &mut totals, &mut log)?;
             let clock = stepper.clock();
             let interrupted = Interrupted { time: clock.time, step: clock.step, dir: out_dir.display().to_string() };
             log.line(&format!("error: {interrupted}"));
@@ -521,11 +526,7 @@ fn drive(
         output(stepper.as_mut(), &mut totals, &mut progress, &mut series, &mut pvd)?;
         progress.unscheduled_frames += 1;
     }
-    stepper.report_pending(&mut totals);
-    if let Some(blowup) = stepper.take_stop() {
-        return Err(stopped(&mut log, out_dir, &blowup));
-    }
-    save_checkpoint(out_dir, &world, stepper.as_mut(), &mut progress, &mut totals)?;
+    save_checkpoint(out_dir, &world, stepper.as_mut(), &mut progress, &mut totals, &mut log)?;
     let wall_seconds = started.elapsed().as_secs_f64();
     let backend = stepper.describe();
     let s = stepper.state();

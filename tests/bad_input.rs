@@ -7,6 +7,8 @@ use serde_json::{Value, json};
 use std::path::PathBuf;
 use std::process::{Command, Output};
 
+mod support;
+
 // ---------------------------------------------------------------------------------------------
 // Helpers
 // ---------------------------------------------------------------------------------------------
@@ -1287,6 +1289,30 @@ fn blow_up_keeps_the_earlier_checkpoint() {
     // A resume reads the run's copy of the case: the advice says which file to fix.
     let copy = s.out().join("case.json");
     assert!(stderr.contains(&format!("fix the run's copy of the case, {}", copy.display())), "{stderr}");
+}
+
+/// On the GPU a blow-up is found when the state is read back, for an output or for a checkpoint. One
+/// found by a checkpoint's read-back must not be written as that checkpoint: the one kept is from
+/// before the blow-up. Outputs every 0.03 s and checkpoints every 0.0035 s put the blow-up, at step
+/// 112 (t = 0.0805 s, dt = 7.19e-4 s) on the CPU, on a checkpoint's read-back; the checkpoint
+/// used to be written with the broken state, at the time of the blow-up.
+#[test]
+fn gpu_blow_up_keeps_the_earlier_checkpoint() {
+    if support::gpu_or_skip().is_none() {
+        return;
+    }
+    let s = Scratch::new("gpu_blow_up_keeps_the_earlier_checkpoint");
+    let case_path = s.case(&with(soft_case(0.0035), "/time/output_interval", json!(0.03)));
+    let out = s.out();
+    let o = granflow(&["run", case_path.to_str().unwrap(), "--out", out.to_str().unwrap(), "--backend", "gpu"]);
+    let stderr = text(&o.stderr);
+    assert!(!o.status.success() && stderr.contains("the simulation blew up at t = "), "{stderr}");
+    let time = number_after(&stderr, "blew up at t = ");
+    let saved = checkpoint_time(&s, &stderr);
+    assert!(
+        saved > 0.0 && saved < time,
+        "the checkpoint (t = {saved} s) is not from before the blow-up (t = {time} s)"
+    );
 }
 
 /// The simulated time of the checkpoint in `s`'s run directory (`stderr`: the run's, for failures).
