@@ -24,8 +24,6 @@ impl Checker<'_> {
         InputError::new(format!("{}: field `{field}`", self.file), problem, fix)
     }
 
-    /// A positive value the simulation can hold: it computes in f32, where a value beyond f32's
-    /// normal range becomes 0 or infinite (and its products worse).
     /// A finite positive `value` outside the `range` of f32 a field allows: a unit slip.
     fn beyond_single_precision(&self, field: &str, value: f64, range: &str, unit: &str) -> InputError {
         self.fail(
@@ -35,6 +33,8 @@ impl Checker<'_> {
         )
     }
 
+    /// A positive value the simulation can hold: it computes in f32, where a value beyond f32's
+    /// normal range becomes 0 or infinite (and its products worse).
     fn positive(&self, field: &str, value: f64, unit: &str) -> Result<(), InputError> {
         let single_precision = f32::MIN_POSITIVE as f64..=f32::MAX as f64;
         if single_precision.contains(&value) {
@@ -488,10 +488,9 @@ pub fn validate(case: &Case, file: &str) -> Result<(), InputError> {
                     "give the number of particles to place",
                 ));
             }
-            // Spheres of the smallest diameter at the densest packing, π/√18 = 74 % of the box.
+            // Spheres of the smallest diameter at the densest packing.
             let volume: f64 = (0..3).map(|k| fill.max[k] - fill.min[k]).product();
-            let smallest = std::f64::consts::PI / 6.0 * set.size.min_diameter().powi(3);
-            let most = (std::f64::consts::PI / 18f64.sqrt() * volume / smallest).floor();
+            let most = crate::world::inflow::densest_sphere_count(volume, set.size.min_diameter()).floor();
             if let Some(count) = fill.count.filter(|&n| n as f64 > most) {
                 return Err(c.fail(
                     &format!("{f}.fill.count"),

@@ -42,6 +42,12 @@ pub struct InflowSource {
     pub seed: u64,
 }
 
+/// The most spheres of `diameter` a volume holds, packed as densely as spheres go: π/√18 = 74 % of
+/// it (Kepler's conjecture, proved by Hales 2005).
+pub fn densest_sphere_count(volume: f64, diameter: f64) -> f64 {
+    std::f64::consts::PI / 18f64.sqrt() * volume / (std::f64::consts::PI / 6.0 * diameter.powi(3))
+}
+
 /// What an inflow has done so far (part of a checkpoint).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct InflowProgress {
@@ -100,16 +106,13 @@ impl InflowSource {
         }
     }
 
-    /// The most spheres of `radius` the region holds at once: in a box π/√18 of its volume (the
-    /// densest packing, Hales 2005); on a face one layer, centres on the face, at most as many
-    /// discs of that radius as cover the face grown by a radius (its area plus perimeter × r plus
-    /// π r², triangle by triangle).
+    /// The most spheres of `radius` the region holds at once: in a box as `densest_sphere_count`
+    /// says; on a face one layer, centres on the face, at most as many discs of that radius as
+    /// cover the face grown by a radius (its area plus perimeter × r plus π r², triangle by
+    /// triangle).
     pub fn capacity(&self, radius: f64) -> f64 {
         match &self.shape {
-            InflowShape::Box { min, max } => {
-                let volume = (*max - *min).element_product();
-                std::f64::consts::PI / 18f64.sqrt() * volume / (4.0 / 3.0 * std::f64::consts::PI * radius.powi(3))
-            }
+            InflowShape::Box { min, max } => densest_sphere_count((*max - *min).element_product(), 2.0 * radius),
             InflowShape::Face { triangles, .. } => triangles
                 .iter()
                 .map(|[a, b, c]| {

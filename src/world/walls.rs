@@ -160,13 +160,14 @@ fn read_ascii_stl(mut bytes: Vec<u8>, file: &str) -> Result<Vec<[[f32; 3]; 3]>, 
         .collect()
 }
 
+/// Bounding box (lowest and highest corner) of a triangle list.
+pub fn bounds(triangles: &[[Vec3; 3]]) -> (Vec3, Vec3) {
+    triangles.iter().flatten().fold((Vec3::MAX, Vec3::MIN), |(lo, hi), v| (lo.min(*v), hi.max(*v)))
+}
+
 /// Bounding-box diagonal of a triangle list.
 pub fn extent(triangles: &[[Vec3; 3]]) -> f32 {
-    let (mut lo, mut hi) = (Vec3::splat(f32::MAX), Vec3::splat(f32::MIN));
-    for v in triangles.iter().flatten() {
-        lo = lo.min(*v);
-        hi = hi.max(*v);
-    }
+    let (lo, hi) = bounds(triangles);
     (hi - lo).length()
 }
 
@@ -229,7 +230,8 @@ pub fn build(walls: &[Wall], ctx: &WallContext, warnings: &mut Vec<String>) -> R
                 let path = ctx.case_dir.join(file);
                 let loaded = load_stl(&path, transform)
                     .map_err(|e| InputError { location: format!("{} (walls[{index}].shape.file)", e.location), ..e })?;
-                let size = extent(&loaded.triangles);
+                let (lo, hi) = bounds(&loaded.triangles);
+                let size = (hi - lo).length();
                 if size > 50.0 * domain_size && transform.scale == 1.0 {
                     return Err(InputError::new(
                         format!("{} (walls[{index}].shape.file)", path.display()),
@@ -237,11 +239,6 @@ pub fn build(walls: &[Wall], ctx: &WallContext, warnings: &mut Vec<String>) -> R
                         format!("set walls[{index}].shape.transform.scale to 0.001: CAD exports are often in mm"),
                     ));
                 }
-                let (lo, hi) = loaded
-                    .triangles
-                    .iter()
-                    .flatten()
-                    .fold((Vec3::MAX, Vec3::MIN), |(lo, hi), v| (lo.min(*v), hi.max(*v)));
                 if hi.cmplt(ctx.domain_min).any() || lo.cmpgt(ctx.domain_max).any() {
                     warnings.push(format!(
                         "walls[{index}] (`{}`) lies entirely outside the domain, from ({}, {}, {}) to ({}, {}, {}) m: no particle \
