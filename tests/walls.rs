@@ -1,6 +1,9 @@
 //! Wall contacts: a flat mesh of many triangles acts exactly as one plane (no double counting at
-//! shared edges and vertices), a belt brings a resting particle to belt speed, and a rotating drum
-//! carries a particle at its surface speed.
+//! shared edges and vertices, no new impact or lost spring where a sphere crosses from one
+//! triangle to the next), a convex ridge or apex is one contact and a concave groove two, a belt
+//! brings a resting particle to belt speed, a rotating drum carries a particle at its surface
+//! speed, a roll turning at some rpm spins a sphere on it up to rolling, and impacts on rolls and
+//! in drums follow Hertz with the curved surface's contact radius.
 
 mod support;
 
@@ -11,10 +14,11 @@ use support::*;
 
 const RADIUS: f32 = 0.005;
 
-/// Force and torque on a sphere pressed into the floor at (x, y) with a sliding velocity.
-fn pressed(walls: serde_json::Value, x: f32, y: f32) -> (Vec3, Vec3, usize) {
+/// Force and torque on a sphere pressed 3 % of its radius into the floor (z = 0) at (x, y), moving
+/// at `velocity`, and the wall contacts it holds.
+fn pressed(walls: serde_json::Value, x: f32, y: f32, velocity: Vec3) -> (Vec3, Vec3, usize) {
     let world = world(&base_case(linear_material(1e5, 0.5, 0.4, 0.05), [0.0; 3], walls, 0.02));
-    let p = sphere(Vec3::new(x, y, 0.97 * RADIUS), RADIUS, Vec3::new(0.3, -0.2, -0.1));
+    let p = sphere(Vec3::new(x, y, 0.97 * RADIUS), RADIUS, velocity);
     let mut s = stepper(&world, &[p], 1);
     step(&mut s, 3);
     let st = s.state();
@@ -28,13 +32,113 @@ fn flat_mesh_equals_a_plane() {
     let mesh = json!([{"name": "mesh", "material": "w", "shape": {"type": "stl", "file": stl}}]);
     // Face interior, a shared edge, a vertex shared by six triangles, a diagonal edge.
     for (x, y) in [(0.0013, 0.0071), (0.0, 0.0042), (0.0, 0.0), (0.0051, 0.0051), (0.01, 0.02)] {
-        let (f_plane, t_plane, _) = pressed(floor_plane(), x, y);
-        let (f_mesh, t_mesh, n) = pressed(mesh.clone(), x, y);
-        println!("({x}, {y}): plane {f_plane:?}, mesh {f_mesh:?} from {n} contact(s)");
-        assert_eq!(n, 1, "one contact at ({x}, {y})");
-        assert!((f_mesh - f_plane).length() <= 1e-5 * f_plane.length(), "force at ({x}, {y})");
-        assert!((t_mesh - t_plane).length() <= 1e-5 * t_plane.length().max(1e-12), "torque at ({x}, {y})");
+        assert_acts_as_the_floor(&mesh, x, y, Vec3::new(0.3, -0.2, -0.1));
     }
+}
+
+/// A sphere pressed into `walls` at (x, y) with `velocity` gets the force and torque of the same
+/// sphere on a plane at z = 0, from one contact.
+fn assert_acts_as_the_floor(walls: &serde_json::Value, x: f32, y: f32, velocity: Vec3) {
+    let (f_plane, t_plane, _) = pressed(floor_plane(), x, y, velocity);
+    let (f_mesh, t_mesh, n) = pressed(walls.clone(), x, y, velocity);
+    println!("({x}, {y}): plane {f_plane:?}, mesh {f_mesh:?} from {n} contact(s)");
+    assert_eq!(n, 1, "one contact at ({x}, {y})");
+    assert!((f_mesh - f_plane).length() <= 1e-5 * f_plane.length(), "force at ({x}, {y})");
+    assert!((t_mesh - t_plane).length() <= 1e-5 * t_plane.length().max(1e-12), "torque at ({x}, {y})");
+}
+
+fn mesh_wall(stl: std::path::PathBuf) -> serde_json::Value {
+    json!([{"name": "mesh", "material": "w", "shape": {"type": "stl", "file": stl}}])
+}
+
+#[test]
+fn a_convex_ridge_or_apex_is_one_contact() {
+    // A roof ridge along y at z = 0, faces falling at 30° on either side, 4 × 4 × 2 triangles a
+    // face: a sphere on the ridge touches the shared edge of two or more triangles (an edge or a
+    // vertex of each), which is one contact with the normal of a level plane through the ridge.
+    let h = 0.03 * 30f64.to_radians().tan();
+    let mut ridge = parallelogram_triangles([-0.03, -0.05, -h], [0.03, 0.0, h], [0.0, 0.1, 0.0], 4);
+    ridge.extend(parallelogram_triangles([0.0, -0.05, 0.0], [0.03, 0.0, -h], [0.0, 0.1, 0.0], 4));
+    let ridge = mesh_wall(mesh_stl("ridge", &ridge));
+    // Sliding along the ridge: mid-edge (two triangles) and at a vertex (six).
+    for y in [0.0042, 0.0] {
+        assert_acts_as_the_floor(&ridge, 0.0, y, Vec3::new(0.0, 0.3, -0.1));
+    }
+    // The apex of a four-sided pyramid, a vertex of all four triangles.
+    let (a, apex) = (0.03, [0.0, 0.0, 0.0]);
+    let base = [[a, -a, -h], [a, a, -h], [-a, a, -h], [-a, -a, -h]];
+    let pyramid: Vec<_> = (0..4).map(|k| [apex, base[k], base[(k + 1) % 4]]).collect();
+    assert_acts_as_the_floor(&mesh_wall(mesh_stl("apex", &pyramid)), 0.0, 0.0, Vec3::new(0.0, 0.0, -0.1));
+}
+
+#[test]
+fn a_groove_holds_a_sphere_on_both_faces() {
+    // A 90° V groove along y (faces z = |x|, 4 × 4 × 2 triangles each), frictionless (with friction
+    // the faces' springs wedge the sphere and share its weight in proportions that depend on how it
+    // came to rest): at rest each face pushes along its normal with m g / (2 cos 45°) = m g / √2,
+    // and the two together carry the weight.
+    let mut groove = parallelogram_triangles([-0.03, -0.05, 0.03], [0.03, 0.0, -0.03], [0.0, 0.1, 0.0], 4);
+    groove.extend(parallelogram_triangles([0.0, -0.05, 0.0], [0.03, 0.0, 0.03], [0.0, 0.1, 0.0], 4));
+    let walls = mesh_wall(mesh_stl("groove", &groove));
+    let world = world(&base_case(linear_material(1e5, 0.5, 0.0, 0.0), [0.0, 0.0, -9.81], walls, 0.02));
+    let start = Vec3::new(0.0, 0.0013, RADIUS * std::f32::consts::SQRT_2);
+    let mut s = stepper(&world, &[sphere(start, RADIUS, Vec3::ZERO)], 1);
+    step(&mut s, 20_000);
+    let weight = s.state().particles.velocity[0].w as f64 * 9.81;
+    let total = s.wall_forces()[0];
+    let p = &s.state().particles;
+    let faces: Vec<Vec3> =
+        p.wall_contacts.iter().filter(|c| c.primitive != u32::MAX).map(|c| Vec3::from(c.force)).collect();
+    println!("weight {weight:.6e} N, wall force {total:?}, contact forces {faces:?}");
+    assert_eq!(faces.len(), 2, "one contact on each face");
+    for f in &faces {
+        assert!(rel(f.length() as f64, weight / 2f64.sqrt()) < 1e-3, "contact force {f:?}");
+        // Along the face's normal, (∓1, 0, 1) / √2.
+        assert!((f.x.abs() - f.z).abs() < 1e-3 * f.length() && f.y.abs() < 1e-3 * f.length(), "{f:?}");
+    }
+    assert!(faces[0].x * faces[1].x < 0.0, "one contact on each side");
+    assert!(rel(-total.z as f64, weight) < 1e-4 && (total.x.abs() as f64) < 1e-4 * weight);
+}
+
+#[test]
+fn a_sphere_crossing_mesh_edges_moves_as_on_a_plane() {
+    // Thrown along the floor, a sphere slides, then rolls (μ 0.4, μ_r 0.05) over some 55 mm of a
+    // mesh of 1 cm triangles. Each time it crosses an edge the contact passes to the next triangle
+    // with its spring (the same wall) and is no new impact, so its path is the path on a plane.
+    let stl = flat_mesh_stl("crossing", -0.05, -0.05, 0.1, 0.0, 10);
+    let run = |walls: serde_json::Value| {
+        let world = world(&base_case(linear_material(1e5, 0.5, 0.4, 0.05), [0.0, 0.0, -9.81], walls, 0.02));
+        let start = sphere(Vec3::new(-0.04, -0.025, RADIUS), RADIUS, Vec3::new(0.4, 0.25, 0.0));
+        let mut s = stepper(&world, &[start], 1);
+        let mut totals = granflow::record::Totals::default();
+        let mut triangles = std::collections::BTreeSet::new();
+        for _ in 0..(0.15 / world.timing.dt) as usize {
+            s.step(&mut totals).expect("no blow-up");
+            triangles.extend(s.state().particles.wall_contacts.iter().map(|c| c.primitive).filter(|&p| p != u32::MAX));
+        }
+        let p = &s.state().particles;
+        (
+            p.position[0].truncate(),
+            p.velocity[0].truncate(),
+            p.angular_velocity[0].truncate(),
+            totals.impacts,
+            triangles,
+        )
+    };
+    let (x_plane, v_plane, w_plane, impacts_plane, _) = run(floor_plane());
+    let (x_mesh, v_mesh, w_mesh, impacts_mesh, triangles) = run(mesh_wall(stl));
+    println!("plane: x {x_plane:?}, v {v_plane:?}, ω {w_plane:?}, {impacts_plane} impact(s)");
+    println!(
+        "mesh:  x {x_mesh:?}, v {v_mesh:?}, ω {w_mesh:?}, {impacts_mesh} impact(s) over {} triangles",
+        triangles.len()
+    );
+    assert!(triangles.len() >= 10, "crossed {} triangles", triangles.len());
+    assert_eq!((impacts_plane, impacts_mesh), (1, 1), "the touch-down is the only impact");
+    // A spring lost at a crossing would cost the rolling resistance a step or more each time:
+    // about 1e-4 of the speed over these crossings, and 5e-5 r of the path.
+    assert!((x_mesh - x_plane).length() < 1e-5 * RADIUS, "position");
+    assert!((v_mesh - v_plane).length() < 1e-5 * v_plane.length(), "velocity");
+    assert!((w_mesh - w_plane).length() < 1e-5 * w_plane.length(), "spin");
 }
 
 #[test]
@@ -112,4 +216,76 @@ fn drum_carries_a_particle_at_its_surface_speed() {
     println!("largest deviation from the equilibrium angle over 0.5 s: {:.3} %", worst * 100.0);
     assert!(worst < 0.01 && rel(theta, expected) < 0.01);
     assert!((slip.length() as f64) < 0.01 * surface_speed);
+}
+
+#[test]
+fn impacts_on_a_roll_and_in_a_drum_follow_hertz_with_the_curved_contact_radius() {
+    // Elastic Hertz impacts at 0.5 m/s on the outside of a roll of the sphere's radius and on the
+    // inside of a drum of twice it: the peak overlap is (15 m v0² / (16 E* sqrt(R*)))^(2/5) with
+    // R* = r sqrt(R_c / (R_c ± r)) (physics.md, section 7), 7.2 % deeper and 6.7 % shallower than
+    // on a plane; the contact lasts 2.94328 δ_max / v0 and the sphere leaves at v0.
+    let (youngs, poisson, v0) = (1e8f64, 0.3f64, 0.5f64);
+    let r = RADIUS as f64;
+    for (contact, roll) in [("outside", r), ("inside", 2.0 * r)] {
+        let walls = json!([{"name": "roll", "material": "w", "shape": {"type": "cylinder", "axis_start": [0, -0.05, 0],
+            "axis_end": [0, 0.05, 0], "radius": roll, "contact": contact}}]);
+        let world = world(&base_case(hertz_material(youngs, 1.0, 0.0, 0.0), [0.0; 3], walls, 0.005));
+        let (start, velocity, r_eff) = if contact == "outside" {
+            (roll + r + 1e-4, -v0, r * (roll / (roll + r)).sqrt())
+        } else {
+            (0.0, -v0, r * (roll / (roll - r)).sqrt())
+        };
+        let p = sphere(Vec3::new(0.0, 0.0, start as f32), RADIUS, Vec3::new(0.0, 0.0, velocity as f32));
+        let mut s = stepper(&world, &[p], 1);
+        let overlap = |x: Vec3| {
+            let axial = (x.x as f64).hypot(x.z as f64);
+            if contact == "outside" { roll + r - axial } else { axial + r - roll }
+        };
+        let dt = world.timing.dt as f64;
+        let (mut deepest, mut steps_touching) = (0.0f64, 0usize);
+        for _ in 0..(0.03 / dt) as usize {
+            step(&mut s, 1);
+            let d = overlap(s.state().particles.position[0].truncate());
+            deepest = deepest.max(d);
+            steps_touching += usize::from(d > 0.0);
+            if d < 0.0 && steps_touching > 0 {
+                break;
+            }
+        }
+        let mass = s.state().particles.velocity[0].w as f64;
+        let e_star = youngs / (2.0 * (1.0 - poisson * poisson));
+        let expected = (15.0 * mass * v0 * v0 / (16.0 * e_star * r_eff.sqrt())).powf(0.4);
+        let duration = steps_touching as f64 * dt;
+        let rebound = s.state().particles.velocity[0].truncate().length() as f64;
+        println!(
+            "{contact} R_c = {roll}: δ_max {deepest:.5e} m (Hertz {expected:.5e}), t_c {duration:.5e} s (Hertz {:.5e}), rebound {rebound:.5} m/s",
+            2.94328 * expected / v0
+        );
+        assert!(rel(deepest, expected) < 0.01, "{contact} peak overlap");
+        assert!(rel(duration, 2.94328 * expected / v0) < 0.02, "{contact} contact duration");
+        assert!(rel(rebound, v0) < 0.01, "{contact} rebound speed");
+    }
+}
+
+#[test]
+fn a_roll_turning_at_rpm_spins_a_sphere_on_it_up_to_rolling() {
+    // A roll of radius 50 mm about +y at 60/(2π) rpm (1 rad/s): its top moves at V = 0.05 m/s
+    // along +x (right-hand rule). A sphere set down on the top slides until it rolls, after
+    // 2 V / (7 μ g) = 3.6 ms, leaving at 2/7 V with ω = −5/2 v / r about y (angular momentum about
+    // the contact point is conserved, as on a belt). It is read at 6 ms, when rolling off the top
+    // has sped it up by about 0.1 % (0.7 % by 12 ms).
+    let (roll, rpm, mu) = (0.05f64, 60.0 / std::f64::consts::TAU, 0.4f64);
+    let walls = json!([{"name": "roll", "material": "w", "shape": {"type": "cylinder", "axis_start": [0, -0.05, -roll],
+        "axis_end": [0, 0.05, -roll], "radius": roll, "rpm": rpm}}]);
+    let mut case = base_case(linear_material(1e5, 0.5, mu, 0.0), [0.0, 0.0, -9.81], walls, 0.02);
+    case["domain"] = json!({"min": [-0.12, -0.12, -0.12], "max": [0.12, 0.12, 0.06]});
+    let world = world(&case);
+    let mut s = stepper(&world, &[sphere(Vec3::new(0.0, 0.0, RADIUS), RADIUS, Vec3::ZERO)], 1);
+    step(&mut s, (0.006 / world.timing.dt as f64) as usize);
+    let p = &s.state().particles;
+    let (v, w) = (p.velocity[0].truncate(), p.angular_velocity[0].truncate());
+    let surface_speed = roll * rpm * std::f64::consts::TAU / 60.0;
+    println!("v {v:?}, ω {w:?}; 2/7 V = {:.6e} m/s", 2.0 / 7.0 * surface_speed);
+    assert!(rel(v.x as f64, 2.0 / 7.0 * surface_speed) < 0.01, "v_x = {}", v.x);
+    assert!(rel(w.y as f64, -2.5 * v.x as f64 / RADIUS as f64) < 0.01, "ω_y = {}", w.y);
 }

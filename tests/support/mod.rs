@@ -89,33 +89,47 @@ pub fn rel(a: f64, b: f64) -> f64 {
     (a / b - 1.0).abs()
 }
 
-/// A flat square [x0, x0 + size] × [y0, y0 + size] at height z as an ASCII STL of n × n × 2
-/// triangles; returns the file path (in a fresh temporary directory named after `tag`, one per
-/// call: tests running in parallel threads of one process must not rewrite each other's file).
-pub fn flat_mesh_stl(tag: &str, x0: f64, y0: f64, size: f64, z: f64, n: usize) -> std::path::PathBuf {
+/// Triangles as an ASCII STL; returns the file path (in a fresh temporary directory named after
+/// `tag`, one per call: tests running in parallel threads of one process must not rewrite each
+/// other's file).
+pub fn mesh_stl(tag: &str, triangles: &[[[f64; 3]; 3]]) -> std::path::PathBuf {
     static CALLS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
     let call = CALLS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let dir = std::env::temp_dir().join(format!("granflow-{tag}-{}-{call}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("flat.stl");
-    let mut text = String::from("solid flat\n");
-    let h = size / n as f64;
-    let mut facet = |a: [f64; 3], b: [f64; 3], c: [f64; 3]| {
-        text.push_str("facet normal 0 0 1\n outer loop\n");
-        for v in [a, b, c] {
+    let path = dir.join("mesh.stl");
+    let mut text = String::from("solid mesh\n");
+    for triangle in triangles {
+        let [a, b, c] = triangle.map(glam::DVec3::from);
+        let n = (b - a).cross(c - a).normalize_or_zero();
+        text.push_str(&format!("facet normal {} {} {}\n outer loop\n", n.x, n.y, n.z));
+        for v in triangle {
             text.push_str(&format!("  vertex {} {} {}\n", v[0], v[1], v[2]));
         }
         text.push_str(" endloop\nendfacet\n");
-    };
-    for i in 0..n {
-        for j in 0..n {
-            let (xa, ya) = (x0 + i as f64 * h, y0 + j as f64 * h);
-            let (xb, yb) = (xa + h, ya + h);
-            facet([xa, ya, z], [xb, ya, z], [xb, yb, z]);
-            facet([xa, ya, z], [xb, yb, z], [xa, yb, z]);
-        }
     }
-    text.push_str("endsolid flat\n");
+    text.push_str("endsolid mesh\n");
     std::fs::write(&path, text).unwrap();
     path
+}
+
+/// The parallelogram `origin` + s `u` + t `v` (s, t in [0, 1]) as n × n × 2 triangles, facing
+/// `u` × `v`.
+pub fn parallelogram_triangles(origin: [f64; 3], u: [f64; 3], v: [f64; 3], n: usize) -> Vec<[[f64; 3]; 3]> {
+    let (du, dv) = (u.map(|c| c / n as f64), v.map(|c| c / n as f64));
+    let at = |i: usize, j: usize| [0, 1, 2].map(|k| origin[k] + i as f64 * du[k] + j as f64 * dv[k]);
+    let mut triangles = Vec::with_capacity(2 * n * n);
+    for i in 0..n {
+        for j in 0..n {
+            triangles.push([at(i, j), at(i + 1, j), at(i + 1, j + 1)]);
+            triangles.push([at(i, j), at(i + 1, j + 1), at(i, j + 1)]);
+        }
+    }
+    triangles
+}
+
+/// A flat square [x0, x0 + size] × [y0, y0 + size] at height z as an ASCII STL of n × n × 2
+/// triangles facing +z (`mesh_stl`).
+pub fn flat_mesh_stl(tag: &str, x0: f64, y0: f64, size: f64, z: f64, n: usize) -> std::path::PathBuf {
+    mesh_stl(tag, &parallelogram_triangles([x0, y0, z], [size, 0.0, 0.0], [0.0, size, 0.0], n))
 }
