@@ -457,7 +457,8 @@ fn drive(
         progress.frame_times.push(s.time);
         Ok(())
     };
-    // Frames follow a fixed schedule k × output_interval, each at the first step reaching it.
+    // Frames follow a fixed schedule k × output_interval, each at the step nearest it (the first
+    // within half a step).
     let next_output =
         |p: &Progress| (p.frame_times.len() - p.unscheduled_frames) as f64 * world.timing.output_interval - 0.5 * dt;
     if progress.frame_times.is_empty() {

@@ -402,6 +402,33 @@ fn unknown_nested_field() {
 }
 
 #[test]
+fn unknown_field_deep_in_a_tagged_enum_names_its_path_and_line() {
+    // Serde reports these at the tagged enum (`size`, `shape`) and at its closing brace; the
+    // message must name the entry and the line of the key itself.
+    let sizes = json!({"type": "discrete", "sizes": [
+        {"diameter": DIAMETER, "mass_fraction": 0.5}, {"diameter": 1.2 * DIAMETER, "massfraction": 0.5}]});
+    let stl_transform =
+        with(with_stl_wall(base_case(), "chute.stl", 1.0), "/walls/1/shape/transform/scal", json!(0.001));
+    for (test, case, field, key, fix) in [
+        (
+            "deep_size",
+            with(base_case(), "/particle_sets/0/size", sizes),
+            "particle_sets[0].size.sizes[1].massfraction",
+            "massfraction",
+            "did you mean `mass_fraction`?",
+        ),
+        ("deep_shape", stl_transform, "walls[1].shape.transform.scal", "scal", "did you mean `scale`?"),
+    ] {
+        let s = Scratch::new(&format!("unknown_field_{test}"));
+        let stderr = rejected_in(&s, &case);
+        let written = std::fs::read_to_string(s.dir.join("case.json")).unwrap();
+        let line = written.lines().position(|l| l.contains(&format!("\"{key}\":"))).unwrap() + 1;
+        assert_message(&stderr, &format!("field `{field}`"), "unknown field (the fields here are", fix);
+        assert!(stderr.contains(&format!(") at line {line} column ")), "the key is on line {line}:\n{stderr}");
+    }
+}
+
+#[test]
 fn string_where_a_number_is_expected() {
     expect_rejected(
         "string_where_a_number_is_expected",
@@ -764,6 +791,39 @@ fn inflow_region_outside_the_domain() {
 }
 
 #[test]
+fn inflow_face_in_millimetres_or_outside_the_domain() {
+    // A 40 mm square face at z = 50 mm, written in mm or in m.
+    let face = |unit: f32, z: f32| -> Vec<Triangle> {
+        let [a, b] = [0.03 / unit, 0.07 / unit];
+        let z = z / unit;
+        vec![[[a, a, z], [b, a, z], [b, b, z]], [[a, a, z], [b, b, z], [a, b, z]]]
+    };
+    let inflow = |scale: f64| {
+        json!([{"particle_set": "beads", "region": {"type": "stl_face", "file": "face.stl", "transform": {"scale": scale}},
+                "count_rate": 100.0, "stop": 0.001}])
+    };
+    let s = Scratch::new("inflow_face_in_millimetres");
+    s.write("face.stl", &ascii_stl("solid face", &face(0.001, 0.05)));
+    let stderr = rejected_in(&s, &with(base_case(), "/inflows", inflow(1.0)));
+    assert_message(
+        &stderr,
+        "face.stl (inflows[0].region.file)",
+        "it looks like millimetres",
+        "set inflows[0].region.transform.scale to 0.001",
+    );
+    accepted_in(&s, &with(base_case(), "/inflows", inflow(0.001)));
+    let s = Scratch::new("inflow_face_outside_the_domain");
+    s.write("face.stl", &ascii_stl("solid face", &face(1.0, 0.15)));
+    let stderr = rejected_in(&s, &with(base_case(), "/inflows", inflow(1.0)));
+    assert_message(
+        &stderr,
+        "face.stl (inflows[0].region.file)",
+        "the face, from (0.03, 0.03, 0.15) to (0.07, 0.07, 0.15) m, is not inside the domain, (0, 0, 0) to (0.1, 0.1, 0.1) m",
+        "move the face with inflows[0].region.transform.translation",
+    );
+}
+
+#[test]
 fn grid_that_would_not_fit_in_memory() {
     let huge = |size: f64| {
         let case = with(base_case(), "/domain/max", json!([size, size, size]));
@@ -993,6 +1053,21 @@ fn boxes_too_small_for_their_particles() {
     );
     let stdout = expect_accepted("inflow_within_its_region", inflow(3.3e6));
     assert!(!stdout.contains("asks for"), "{stdout}");
+}
+
+#[test]
+fn a_density_in_grams_per_cubic_centimetre_is_warned_about() {
+    let stdout = expect_accepted("density_g_cm3", with(base_case(), "/materials/glass/density", json!(2.5)));
+    assert!(
+        stdout.contains(
+            "materials.glass.density = 2.5 kg/m³ is lighter than any solid particle (expanded polystyrene beads are \
+             about 15): densities are in kg/m³, so 2.5 g/cm³ is 2500 kg/m³"
+        ),
+        "{stdout}"
+    );
+    // Expanded polystyrene itself is no slip.
+    let stdout = expect_accepted("density_eps", with(base_case(), "/materials/glass/density", json!(15.0)));
+    assert!(!stdout.contains("lighter than any solid"), "{stdout}");
 }
 
 /// A run whose stepper cannot be made (here: the GPU's, refused for the loop budget on llvmpipe,

@@ -601,9 +601,38 @@ fn find_unexpected(value: &serde_json::Value, unexpected: &str, at: &mut Vec<Ste
     }
 }
 
+/// Every object below `value` (itself included) holding `key`: the paths to that key.
+fn find_key(value: &serde_json::Value, key: &str, at: &mut Vec<Step>, found: &mut Vec<Vec<Step>>) {
+    match value {
+        serde_json::Value::Object(map) => {
+            for (k, v) in map {
+                at.push(Step::Key(k.clone()));
+                if k == key {
+                    found.push(at.clone());
+                }
+                find_key(v, key, at, found);
+                at.pop();
+            }
+        }
+        serde_json::Value::Array(items) => {
+            for (i, v) in items.iter().enumerate() {
+                at.push(Step::Index(i));
+                find_key(v, key, at, found);
+                at.pop();
+            }
+        }
+        _ => {}
+    }
+}
+
 /// Serde loses the path inside internally tagged enums (`size`, `normal_model`, `shape`,
-/// `region`): it reports the enum's path. Finds the one field below it holding the offending value.
-fn locate_unexpected(text: &str, path: &[Step], unexpected: &str) -> Option<Vec<Step>> {
+/// `region`): it reports the enum's path, and the position of the enum's end. Finds the one
+/// place below `path` that `search` finds (it fills the paths below a node).
+fn locate_below(
+    text: &str,
+    path: &[Step],
+    search: impl Fn(&serde_json::Value, &mut Vec<Vec<Step>>),
+) -> Option<Vec<Step>> {
     let root: serde_json::Value = serde_json::from_str(text).ok()?;
     let mut node = &root;
     for step in path {
@@ -613,10 +642,40 @@ fn locate_unexpected(text: &str, path: &[Step], unexpected: &str) -> Option<Vec<
         };
     }
     let mut found = Vec::new();
-    find_unexpected(node, unexpected, &mut Vec::new(), &mut found);
+    search(node, &mut found);
     match found.as_slice() {
         [one] if !one.is_empty() => Some(path.iter().chain(one).cloned().collect()),
         _ => None,
+    }
+}
+
+/// The field below `path` holding the offending value (`locate_below`).
+fn locate_unexpected(text: &str, path: &[Step], unexpected: &str) -> Option<Vec<Step>> {
+    locate_below(text, path, |node, found| find_unexpected(node, unexpected, &mut Vec::new(), found))
+}
+
+/// The position of `"key":` in `text` when the case holds it once (" at line L column C", as
+/// serde words it), else nothing: where serde's own position is the enclosing enum's end.
+fn key_position(text: &str, key: &str) -> String {
+    let quoted = format!("\"{key}\"");
+    let mut places =
+        text.match_indices(&quoted).filter(|(at, _)| text[at + quoted.len()..].trim_start().starts_with(':'));
+    match (places.next(), places.next()) {
+        (Some((at, _)), None) => {
+            let before = &text[..at];
+            let line = before.matches('\n').count() + 1;
+            let column = before.len() - before.rfind('\n').map_or(0, |n| n + 1) + 1;
+            format!(" at line {line} column {column}")
+        }
+        _ => String::new(),
+    }
+}
+
+/// `key_position` of the field a path ends at (nothing for an array element).
+fn last_key_position(text: &str, path: &[Step]) -> String {
+    match path.last() {
+        Some(Step::Key(key)) => key_position(text, key),
+        _ => String::new(),
     }
 }
 
@@ -662,12 +721,20 @@ fn parse_error(text: &str, file: &str, e: serde_path_to_error::Error<serde_json:
         let names = backticked(rest);
         let given = names.first().cloned().unwrap_or_default();
         let expected = &names[names.len().min(1)..];
-        // Serde's path ends at the unknown key in plain structs, at the enclosing object in tagged
-        // enums.
-        let mut at = path.clone();
-        if at.last() != Some(&Step::Key(given.clone())) {
-            at.push(Step::Key(given.clone()));
-        }
+        // Serde's path ends at the unknown key in plain structs, at the enclosing tagged enum
+        // (the key in it or in an object below it) in tagged enums.
+        let (at, position) = if path.last() == Some(&Step::Key(given.clone())) {
+            (path.clone(), position.clone())
+        } else {
+            let below = if known {
+                locate_below(text, &path, |node, found| find_key(node, &given, &mut Vec::new(), found))
+            } else {
+                None
+            };
+            let at = below.unwrap_or_else(|| path.iter().cloned().chain([Step::Key(given.clone())]).collect());
+            let position = last_key_position(text, &at);
+            (at, position)
+        };
         let allowed = if expected.is_empty() {
             "no fields are allowed here".to_string()
         } else {
@@ -703,7 +770,10 @@ fn parse_error(text: &str, file: &str, e: serde_path_to_error::Error<serde_json:
         // A tag (`type`) is at the path; a plain enum field inside a tagged enum is below it.
         let exact = if known { locate_unexpected(text, &path, &format!("string {given:?}")) } else { None };
         let (at, position) = match exact {
-            Some(at) => (at, String::new()),
+            Some(at) => {
+                let position = last_key_position(text, &at);
+                (at, position)
+            }
             None => (path.clone(), position.clone()),
         };
         return InputError::new(located(&at), format!("`{given}` is not one of the choices{position}"), fix);
@@ -717,7 +787,10 @@ fn parse_error(text: &str, file: &str, e: serde_path_to_error::Error<serde_json:
         };
         let exact = if known { locate_unexpected(text, &path, unexpected) } else { None };
         let (at, position) = match exact {
-            Some(at) => (at, String::new()),
+            Some(at) => {
+                let position = last_key_position(text, &at);
+                (at, position)
+            }
             None => (path.clone(), position.clone()),
         };
         let numeric = ["f64", "f32", "u64", "u32", "usize", "integer", "number"].iter().any(|t| expected.contains(t));

@@ -182,12 +182,24 @@ fn rayleigh_time(radius: f64, density: f64, youngs_modulus: f64, poisson: f64) -
     std::f64::consts::PI * radius * (density / shear_modulus).sqrt() / (0.1631 * poisson + 0.8766)
 }
 
+/// Particle densities below this [kg/m³] are warned about: likely a density in g/cm³.
+pub const LIGHTEST_SOLID_DENSITY: f64 = 10.0;
+
 /// Resolves a validated case. `case_dir` anchors relative file paths.
 pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputError> {
     let mut warnings = Vec::new();
     let material_names: Vec<String> = case.materials.keys().cloned().collect();
     let wall_material_names: Vec<String> = case.wall_materials.keys().cloned().collect();
     let contacts = materials::resolve(&case, file)?;
+    for (name, m) in &case.materials {
+        if let Some(density) = m.density.filter(|&rho| rho < LIGHTEST_SOLID_DENSITY) {
+            warnings.push(format!(
+                "materials.{name}.density = {density} kg/m³ is lighter than any solid particle (expanded polystyrene \
+                 beads are about 15): densities are in kg/m³, so {density} g/cm³ is {} kg/m³",
+                density * 1000.0
+            ));
+        }
+    }
     let kinds: Vec<ParticleKind> = case
         .particle_sets
         .iter()
@@ -311,7 +323,9 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
         let shape = match &inflow.region {
             InflowRegion::Box { min, max } => InflowShape::Box { min: DVec3::from(*min), max: DVec3::from(*max) },
             InflowRegion::StlFace { file: stl, transform } => {
-                let loaded = walls::load_stl(&case_dir.join(stl), transform)?;
+                let field = format!("inflows[{i}].region");
+                let domain_size = (domain_max - domain_min).length() as f32;
+                let loaded = walls::load_case_stl(&case_dir.join(stl), transform, &field, domain_size, &mut warnings)?;
                 let triangles: Vec<[DVec3; 3]> = loaded.triangles.iter().map(|t| t.map(|v| v.as_dvec3())).collect();
                 let normal_sum: DVec3 = triangles.iter().map(|[a, b, c]| (*b - *a).cross(*c - *a)).sum();
                 let normal = normal_sum.normalize_or_zero();
@@ -325,12 +339,23 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
                         "export only the flat face the material enters through",
                     ));
                 }
-                let inside = triangles.iter().flatten().all(|p| p.cmpge(domain_min).all() && p.cmple(domain_max).all());
-                if !inside {
+                let (lo, hi) = walls::bounds(&loaded.triangles);
+                if lo.as_dvec3().cmplt(domain_min).any() || hi.as_dvec3().cmpgt(domain_max).any() {
+                    // In the case's own precision: the face's in f32, the domain's as written.
+                    let point = |p: [String; 3]| format!("({}, {}, {})", p[0], p[1], p[2]);
                     return Err(InputError::new(
-                        format!("{file}: field `inflows[{i}].region`"),
-                        "the face is not inside the domain",
-                        "move the face or enlarge the domain",
+                        format!("{} ({field}.file)", case_dir.join(stl).display()),
+                        format!(
+                            "the face, from {} to {} m, is not inside the domain, {} to {} m",
+                            point(lo.to_array().map(|c| c.to_string())),
+                            point(hi.to_array().map(|c| c.to_string())),
+                            point(domain_min.to_array().map(|c| c.to_string())),
+                            point(domain_max.to_array().map(|c| c.to_string()))
+                        ),
+                        format!(
+                            "move the face with {field}.transform.translation (and set its scale to 0.001 if the STL \
+                             is in mm), or enlarge the domain"
+                        ),
                     ));
                 }
                 let mut cumulative_area = Vec::with_capacity(triangles.len());

@@ -39,6 +39,38 @@ pub fn apply_transform(t: &Transform, p: DVec3) -> DVec3 {
     rotation(t) * (p * t.scale) + DVec3::from(t.translation)
 }
 
+/// `load_stl` of the STL a case names in `field` (`walls[0].shape`, `inflows[0].region`: its
+/// `file` and `transform`), with errors located there; an STL at scale 1 spanning more than 50
+/// domain diagonals (`domain_size`) is refused as millimetres; skipped degenerate triangles are
+/// warned about.
+pub fn load_case_stl(
+    path: &Path,
+    transform: &Transform,
+    field: &str,
+    domain_size: f32,
+    warnings: &mut Vec<String>,
+) -> Result<StlTriangles, InputError> {
+    let loaded = load_stl(path, transform)
+        .map_err(|e| InputError { location: format!("{} ({field}.file)", e.location), ..e })?;
+    let size = extent(&loaded.triangles);
+    if size > 50.0 * domain_size && transform.scale == 1.0 {
+        return Err(InputError::new(
+            format!("{} ({field}.file)", path.display()),
+            format!("spans {size:.1} m against a domain of {domain_size:.2} m: it looks like millimetres"),
+            format!("set {field}.transform.scale to 0.001: CAD exports are often in mm"),
+        ));
+    }
+    if loaded.degenerate > 0 {
+        warnings.push(format!(
+            "{}: skipped {} degenerate (zero-area) triangles of {}",
+            path.display(),
+            loaded.degenerate,
+            loaded.degenerate + loaded.triangles.len()
+        ));
+    }
+    Ok(loaded)
+}
+
 /// Loads an ASCII or binary STL, checks it and applies `transform`.
 pub fn load_stl(path: &Path, transform: &Transform) -> Result<StlTriangles, InputError> {
     let file = path.display().to_string();
@@ -228,17 +260,8 @@ pub fn build(walls: &[Wall], ctx: &WallContext, warnings: &mut Vec<String>) -> R
         match &wall.shape {
             WallShape::Stl { file, transform, surface_velocity } => {
                 let path = ctx.case_dir.join(file);
-                let loaded = load_stl(&path, transform)
-                    .map_err(|e| InputError { location: format!("{} (walls[{index}].shape.file)", e.location), ..e })?;
+                let loaded = load_case_stl(&path, transform, &format!("walls[{index}].shape"), domain_size, warnings)?;
                 let (lo, hi) = bounds(&loaded.triangles);
-                let size = (hi - lo).length();
-                if size > 50.0 * domain_size && transform.scale == 1.0 {
-                    return Err(InputError::new(
-                        format!("{} (walls[{index}].shape.file)", path.display()),
-                        format!("spans {size:.1} m against a domain of {domain_size:.2} m: it looks like millimetres"),
-                        format!("set walls[{index}].shape.transform.scale to 0.001: CAD exports are often in mm"),
-                    ));
-                }
                 if hi.cmplt(ctx.domain_min).any() || lo.cmpgt(ctx.domain_max).any() {
                     warnings.push(format!(
                         "walls[{index}] (`{}`) lies entirely outside the domain, from ({}, {}, {}) to ({}, {}, {}) m: no particle \
@@ -250,14 +273,6 @@ pub fn build(walls: &[Wall], ctx: &WallContext, warnings: &mut Vec<String>) -> R
                         hi.x,
                         hi.y,
                         hi.z
-                    ));
-                }
-                if loaded.degenerate > 0 {
-                    warnings.push(format!(
-                        "{}: skipped {} degenerate (zero-area) triangles of {}",
-                        path.display(),
-                        loaded.degenerate,
-                        loaded.degenerate + loaded.triangles.len()
                     ));
                 }
                 let v = Vec3::from(surface_velocity.map(|x| x as f32));
