@@ -158,6 +158,15 @@ fn check(case: &Path) -> Result<()> {
             println!("pair {a}-{wall} (wall): {}", describe(&world.contacts.wall[i * n_wall + j]));
         }
     }
+    // Positions are f32: their resolution where the domain's coordinates are largest, against the
+    // overlap of the smallest spheres resting on each other and on each wall material under their
+    // weight (physics.md, section 8).
+    let farthest = world.params.domain_min.iter().chain(&world.params.domain_max).fold(0.0f32, |m, c| m.max(c.abs()));
+    let resolution = (farthest.next_up() - farthest) as f64;
+    println!(
+        "positions        f32: resolve {resolution:.3e} m at {farthest} m from the origin, the domain's farthest coordinate"
+    );
+    let gravity = glam::Vec3::from(world.params.gravity).length() as f64;
     // The contact duration of the linear model does not depend on the speed; Hertz's does, and
     // 1 m/s is LIGGGHTS' and EDEM's usual characteristic velocity. A peak overlap beyond the 5 %
     // at which a run stops is warned about, for the sphere-sphere and the sphere-wall pairs.
@@ -182,6 +191,30 @@ fn check(case: &Path) -> Result<()> {
         let walls = world.wall_material_names.iter().enumerate().map(|(j, wall)| {
             (format!("on wall material `{wall}`"), impact(&world.contacts.wall[m * n_wall + j], mass, r))
         });
+        let pairs = std::iter::once(("on each other".to_string(), &world.contacts.particle[m * n + m], 0.5 * r)).chain(
+            world
+                .wall_material_names
+                .iter()
+                .enumerate()
+                .map(|(j, wall)| (format!("on wall material `{wall}`"), &world.contacts.wall[m * n_wall + j], r)),
+        );
+        let unresolved: Vec<String> = pairs
+            .filter(|_| gravity > 0.0)
+            .filter_map(|(what, params, r_eff)| {
+                let resting = granflow::physics::contact::overlap_at_force(params, mass * gravity, r_eff);
+                (resting < resolution).then(|| format!("{resting:.2e} m {what}"))
+            })
+            .collect();
+        if !unresolved.is_empty() {
+            warnings.push(format!(
+                "`{}`: the smallest spheres resting under their weight overlap {}, less than the {resolution:.2e} m \
+                 that f32 positions resolve {farthest} m from the origin: resting contact forces there jump in whole \
+                 steps of that resolution (their time averages still carry the weight); a domain nearer the origin \
+                 resolves finer",
+                kind.name,
+                unresolved.join(", ")
+            ));
+        }
         for (what, profile) in std::iter::once(("meeting each other".to_string(), pair)).chain(walls) {
             let percent = 100.0 * profile.max_overlap / r;
             if percent > 100.0 * granflow::stepper::BLOWUP_OVERLAP as f64 {

@@ -370,6 +370,34 @@ fn check_lists_pairs_and_warns_of_deep_overlaps() {
     );
 }
 
+/// `check` prints the f32 position resolution at the domain's farthest coordinate (0.1 m: 2^-27 m
+/// = 7.45e-9 m) and warns when the smallest spheres resting under their weight overlap less, m g /
+/// k_n for the linear model: at 0.9 of the resolution, not at 1.1.
+#[test]
+fn check_warns_where_positions_cannot_resolve_resting_overlaps() {
+    let r = 0.5 * DIAMETER;
+    let weight = GLASS_DENSITY * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3) * 9.81;
+    let resolution = 0.1f32.next_up() as f64 - 0.1f32 as f64;
+    let with_overlap = |overlap: f64| {
+        let mut case = base_case();
+        for material in ["/materials/glass", "/wall_materials/steel"] {
+            set(&mut case, &format!("{material}/normal_model/stiffness"), json!(weight / overlap));
+        }
+        case
+    };
+    let stdout = expect_accepted("resting_overlap_unresolved", with_overlap(0.9 * resolution));
+    assert!(stdout.contains("positions        f32: resolve 7.451e-9 m at 0.1 m from the origin"), "{stdout}");
+    assert!(
+        stdout.contains(
+            "warning: `beads`: the smallest spheres resting under their weight overlap 6.71e-9 m on each other, \
+             6.71e-9 m on wall material `steel`, less than the 7.45e-9 m that f32 positions resolve 0.1 m from the origin"
+        ),
+        "{stdout}"
+    );
+    let stdout = expect_accepted("resting_overlap_resolved", with_overlap(1.1 * resolution));
+    assert!(!stdout.contains("resting under their weight"), "{stdout}");
+}
+
 // ---------------------------------------------------------------------------------------------
 // Schema errors (parsing)
 // ---------------------------------------------------------------------------------------------

@@ -71,8 +71,9 @@ fn impact(material: serde_json::Value, two_spheres: bool, time_step_fraction: f6
 /// The linear dashpot force jumps to c v0 at first touch, and the part of a step at which contact
 /// begins is integrated with the force of its end: an error of order ζ ω0 dt in the impulse, which
 /// matters most for strongly damped contacts and depends on where in a step contact begins. For
-/// e = 0.1 the worst case over that phase is about 1.2 % at dt = t_c/500 and 9 % at the default
-/// t_c/50 (docs/validation.md); t_c/1000 keeps every phase within 1 %. Hertz damping vanishes at
+/// e = 0.1 the worst case over that phase is about 1.2 % at dt = t_c/500 and 9 % (sphere-wall) to
+/// 13 % (sphere-sphere) at the default t_c/50 (docs/validation.md); t_c/1000 keeps every phase
+/// within 1 %. Hertz damping vanishes at
 /// first touch.
 fn time_step_fraction(model: NormalModel) -> f64 {
     match model {

@@ -40,6 +40,17 @@ pub fn normal_force(params: &ContactParams, overlap: f32, overlap_rate: f32, m_e
     NormalContact { force, stiffness, damping_power: (force - elastic) * overlap_rate, elastic_energy }
 }
 
+/// The overlap at which the elastic part of `normal_force` carries `force` [m]: δ = F / k_n
+/// (linear), δ = (3 F / (4 E* sqrt(R*)))^{2/3} (Hertz). In f64: `granflow check` reports with it.
+pub fn overlap_at_force(params: &ContactParams, force: f64, r_eff: f64) -> f64 {
+    let stiffness = params.normal_stiffness as f64;
+    if params.model == MODEL_HERTZ {
+        (3.0 * force / (4.0 * stiffness * r_eff.sqrt())).powf(2.0 / 3.0)
+    } else {
+        force / stiffness
+    }
+}
+
 /// The tangential part of a contact.
 #[derive(Clone, Copy, Debug)]
 pub struct TangentialContact {

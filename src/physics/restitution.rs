@@ -17,8 +17,8 @@
 //! |δ̇| of the current phase (compression, rebound), which also resolves the x^{1/4} singularity at first
 //! touch. Peak and force-zero instants are located by bisecting the length of a step taken from the
 //! start of the step that crossed them; the free flight after the force vanished is exact. Results
-//! match the closed forms below to 1e-10 relative, and tightening the tolerance to 1e-14 changes none
-//! by more than 1e-10 relative, for ζ up to 1024.
+//! match the closed forms below to 1e-9 relative for ζ from 0.01 to 1000 (the unit tests), and
+//! tightening the tolerance to 1e-14 changes none by more than 1e-10 relative.
 //!
 //! **Linear closed form** (Schwager & Pöschel 2007, Granular Matter 9:465, rewritten): with
 //! τ_m = arccos ζ / sqrt(1-ζ²) (ζ < 1), 1 (ζ = 1), arccosh ζ / sqrt(ζ²-1) (ζ > 1), the time of peak
