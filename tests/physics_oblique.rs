@@ -10,6 +10,11 @@
 //! rebound is Δv_t = -(1 + e_t) 2 u0 / 7 with a tangential restitution 0 <= e_t <= 1 that the
 //! spring and dashpot set (measured values are in docs/validation.md). For every angle the angular
 //! impulse is the tangential impulse times R, so R Δω = 2.5 Δv_t exactly (I = 2/5 m R²).
+//!
+//! At every angle, sticking or sliding, the rebound must also equal, within 2 %, that of the same
+//! contact model integrated independently (`reference`: f64, one scalar tangential direction,
+//! steps 500 times finer), which checks the tangential spring where rigid-body theory does not
+//! apply.
 
 mod support;
 
@@ -44,6 +49,44 @@ fn impact(theta_deg: f64) -> (f64, f64) {
     (dv_t, r_domega)
 }
 
+/// The same impact by an independent integration of the contact model in f64 with steps 500 times
+/// finer: normal spring-dashpot clipped at zero, incremental tangential spring with dashpot and
+/// Coulomb cap (reset to the cap on slip), the sphere's rotation. Returns (Δv_t, R Δω).
+fn reference(theta_deg: f64) -> (f64, f64) {
+    let world = world(&base_case(linear_material(1e5, RESTITUTION, FRICTION, 0.0), [0.0; 3], floor_plane(), 0.005));
+    let c = &world.contacts.wall[0];
+    let (k_n, zeta, mu) = (c.normal_stiffness as f64, c.damping_ratio as f64, c.friction as f64);
+    let k_t = c.tangential_ratio as f64 * k_n;
+    let r = RADIUS as f64;
+    let m = 2500.0 * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+    let inertia = 0.4 * m * r * r;
+    let (c_n, c_t) = (2.0 * zeta * (m * k_n).sqrt(), 2.0 * zeta * (m * k_t).sqrt());
+    let th = theta_deg.to_radians();
+    // Overlap δ, its rate, tangential velocity, spin about y, spring.
+    let (mut overlap, mut v_n, mut v_t, mut omega, mut spring) =
+        (0.0f64, SPEED as f64 * th.cos(), SPEED as f64 * th.sin(), 0.0f64, 0.0f64);
+    let v_t0 = v_t;
+    let dt = world.timing.dt / 500.0;
+    loop {
+        // The contact point's slip: v_t - R ω (ω about y; rolling in +x is ω R = v_t).
+        let slip = v_t - r * omega;
+        let normal = (k_n * overlap + c_n * v_n).max(0.0);
+        spring += slip * dt;
+        let mut tangential = -k_t * spring - c_t * slip;
+        if tangential.abs() > mu * normal {
+            tangential = mu * normal * tangential.signum();
+            spring = -tangential / k_t;
+        }
+        v_n -= normal / m * dt;
+        v_t += tangential / m * dt;
+        omega -= r * tangential / inertia * dt;
+        overlap += v_n * dt;
+        if overlap < 0.0 {
+            return (v_t - v_t0, r * omega);
+        }
+    }
+}
+
 #[test]
 fn sliding_and_sticking_regimes() {
     let threshold = (3.5 * FRICTION * (1.0 + RESTITUTION)).atan().to_degrees();
@@ -73,6 +116,15 @@ fn sliding_and_sticking_regimes() {
                 "θ = {theta}° (sticking): e_t = {tangential_restitution}"
             );
         }
+        // Every angle, sticking ones included: the model as integrated independently.
+        let (ref_dv, ref_rw) = reference(theta);
+        println!(
+            "θ = {theta:4.1}°: reference Δv_t {ref_dv:+.5} ({:+.3} %), RΔω {ref_rw:+.5} ({:+.3} %)",
+            (dv_t / ref_dv - 1.0) * 100.0,
+            (r_domega / ref_rw - 1.0) * 100.0
+        );
+        assert!(rel(dv_t, ref_dv) < 0.02, "θ = {theta}°: Δv_t {dv_t} vs the reference {ref_dv}");
+        assert!(rel(r_domega, ref_rw) < 0.02, "θ = {theta}°: R Δω {r_domega} vs the reference {ref_rw}");
         println!(
             "θ = {theta:4.1}°: Δv_t = {dv_t:+.5} (rigid body {expected_dv:+.5}, {:+.2} %), RΔω = {r_domega:+.5} (rigid body {expected_rw:+.5}, {:+.2} %)",
             (dv_t / expected_dv - 1.0) * 100.0,
