@@ -163,8 +163,12 @@ fn check(case: &Path) -> Result<()> {
     // weight (physics.md, section 8).
     let farthest = world.params.domain_min.iter().chain(&world.params.domain_max).fold(0.0f32, |m, c| m.max(c.abs()));
     let resolution = (farthest.next_up() - farthest) as f64;
+    // A domain far from the origin is simulated about its centre (`world::internal_origin`).
+    let o = world.origin;
+    let about =
+        if o == glam::DVec3::ZERO { "the origin".to_string() } else { format!("({}, {}, {}) m", o.x, o.y, o.z) };
     println!(
-        "positions        f32: resolve {resolution:.3e} m at {farthest} m from the origin, the domain's farthest coordinate"
+        "positions        f32: resolve {resolution:.3e} m at {farthest} m from {about}, the domain's farthest coordinate"
     );
     let gravity = glam::Vec3::from(world.params.gravity).length() as f64;
     // The contact duration of the linear model does not depend on the speed; Hertz's does, and
@@ -208,7 +212,7 @@ fn check(case: &Path) -> Result<()> {
         if !unresolved.is_empty() {
             warnings.push(format!(
                 "`{}`: the smallest spheres resting under their weight overlap {}, less than the {resolution:.2e} m \
-                 that f32 positions resolve {farthest} m from the origin: resting contact forces there jump in whole \
+                 that f32 positions resolve {farthest} m from {about}: resting contact forces there jump in whole \
                  steps of that resolution (their time averages still carry the weight); a domain nearer the origin \
                  resolves finer",
                 kind.name,

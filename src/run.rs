@@ -6,7 +6,7 @@ use crate::gpu::stepper::GpuStepper;
 use crate::output::atomic::write_atomic;
 use crate::output::checkpoint::{self, Progress};
 use crate::output::csv::TimeSeriesCsv;
-use crate::output::vtk::{PointCloud, PvdSeries, write_mesh_vtp, write_points_vtp};
+use crate::output::vtk::{PointCloud, Points, PvdSeries, write_mesh_vtp, write_points_vtp};
 use crate::record::{Fanout, Recorder, Totals};
 use crate::stepper::{Outflow, SimState, Stepper};
 use crate::world::World;
@@ -164,15 +164,39 @@ fn time_series_header(world: &World) -> Vec<String> {
     h
 }
 
-fn write_frame(dir: &Path, frame: u64, state: &SimState) -> Result<String> {
+/// Coordinates for the VTK files in the case's frame: as the simulation holds them where its
+/// origin is the case's, else moved back by `World::origin` in f64 (f32 would round them there).
+enum CasePoints {
+    Single(Vec<[f32; 3]>),
+    Double(Vec<[f64; 3]>),
+}
+
+impl CasePoints {
+    fn new(points: impl Iterator<Item = glam::Vec3>, origin: glam::DVec3) -> CasePoints {
+        if origin == glam::DVec3::ZERO {
+            CasePoints::Single(points.map(Into::into).collect())
+        } else {
+            CasePoints::Double(points.map(|p| (p.as_dvec3() + origin).into()).collect())
+        }
+    }
+
+    fn points(&self) -> Points<'_> {
+        match self {
+            CasePoints::Single(p) => Points::Single(p),
+            CasePoints::Double(p) => Points::Double(p),
+        }
+    }
+}
+
+fn write_frame(dir: &Path, frame: u64, state: &SimState, origin: glam::DVec3) -> Result<String> {
     let p = &state.particles;
-    let positions: Vec<[f32; 3]> = p.position.iter().map(|x| x.truncate().into()).collect();
+    let positions = CasePoints::new(p.position.iter().map(|x| x.truncate()), origin);
     let radius: Vec<f32> = p.position.iter().map(|x| x.w).collect();
     let velocity: Vec<[f32; 3]> = p.velocity.iter().map(|v| v.truncate().into()).collect();
     let omega: Vec<[f32; 3]> = p.angular_velocity.iter().map(|w| w.truncate().into()).collect();
     let free_liquid: Vec<f32> = p.angular_velocity.iter().map(|w| w.w).collect();
     let cloud = PointCloud {
-        positions: &positions,
+        positions: positions.points(),
         scalars: vec![("radius", &radius), ("free_liquid_m3", &free_liquid)],
         vectors: vec![("velocity", &velocity), ("angular_velocity", &omega)],
         integers: vec![("material", &p.material), ("id", &p.id)],
@@ -248,11 +272,11 @@ fn save_checkpoint(
 
 fn write_walls(dir: &Path, world: &World) -> Result<()> {
     for (i, mesh) in world.walls.meshes.iter().enumerate() {
-        let vertices: Vec<[f32; 3]> = mesh.triangles.iter().flatten().map(|v| (*v).into()).collect();
+        let vertices = CasePoints::new(mesh.triangles.iter().flatten().copied(), world.origin);
         let triangles: Vec<[u32; 3]> =
             (0..mesh.triangles.len() as u32).map(|t| [3 * t, 3 * t + 1, 3 * t + 2]).collect();
         let path = dir.join("vtk").join(format!("wall_{i:02}_{}.vtp", crate::case::file_safe(&mesh.name)));
-        write_mesh_vtp(&path, &vertices, &triangles, vec![])?;
+        write_mesh_vtp(&path, vertices.points(), &triangles, vec![])?;
     }
     Ok(())
 }
@@ -450,7 +474,7 @@ fn drive(
         series.push_row(&row)?;
         series.flush()?;
         if world.case.output.vtk {
-            let name = write_frame(out_dir, progress.frame_times.len() as u64, s)?;
+            let name = write_frame(out_dir, progress.frame_times.len() as u64, s, world.origin)?;
             pvd.push(s.time, name);
             pvd.write(&out_dir.join("particles.pvd"))?;
         }

@@ -275,8 +275,10 @@ pub fn check_blowup(
     };
     if let Some(i) = totals.non_finite {
         let x = p.position[i].truncate();
+        // In the case's coordinates.
+        let shown = x.as_dvec3() + world.origin;
         let place = if x.is_finite() {
-            format!("at ({:.4}, {:.4}, {:.4}) m", x.x, x.y, x.z)
+            format!("at ({:.4}, {:.4}, {:.4}) m", shown.x, shown.y, shown.z)
         } else {
             "(its position non-finite too)".to_string()
         };
@@ -315,6 +317,8 @@ pub fn check_blowup(
         let s = &summaries[i];
         let partner = partner_name(s.max_overlap_partner);
         let x = p.position[i].truncate();
+        // In the case's coordinates.
+        let shown = x.as_dvec3() + world.origin;
         // The partner's velocity, mass and radius (a wall: at rest, infinite mass and radius).
         let (table, normal, v_partner, m_eff, r_eff, r_min) = if s.max_overlap_partner & WALL_PARTNER != 0 {
             let prim = &world.walls.primitives[(s.max_overlap_partner & !WALL_PARTNER) as usize];
@@ -355,9 +359,9 @@ pub fn check_blowup(
             what: format!(
                 "particle {} at ({:.4}, {:.4}, {:.4}) m overlaps {partner} by {:.1} % of its radius (limit {:.0} %)",
                 p.id[i],
-                x.x,
-                x.y,
-                x.z,
+                shown.x,
+                shown.y,
+                shown.z,
                 s.max_overlap_ratio * 100.0,
                 BLOWUP_OVERLAP * 100.0
             ),
@@ -385,6 +389,7 @@ pub struct Blowup {
     pub what: String,
     pub advice: String,
     pub particle_id: u32,
+    /// Where the particle was, relative to `World::origin`.
     pub position: Vec3,
 }
 

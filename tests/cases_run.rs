@@ -446,3 +446,103 @@ fn gpu_time_series_rows_are_current() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// `case` with every place in it moved by `by`: the domain, fills, inflow boxes, STL translations
+/// (walls and inflow faces), plane points and cylinder axes.
+fn translated(case: &Value, by: [f64; 3]) -> Value {
+    let mut case = case.clone();
+    let shift = |p: &mut Value| {
+        for k in 0..3 {
+            p[k] = json!(p[k].as_f64().unwrap() + by[k]);
+        }
+    };
+    shift(&mut case["domain"]["min"]);
+    shift(&mut case["domain"]["max"]);
+    for set in case["particle_sets"].as_array_mut().unwrap() {
+        if set.get("fill").is_some() {
+            shift(&mut set["fill"]["min"]);
+            shift(&mut set["fill"]["max"]);
+        }
+    }
+    let translate = |object: &mut Value| {
+        let transform = object.as_object_mut().unwrap().entry("transform").or_insert(json!({}));
+        let t = transform.as_object_mut().unwrap().entry("translation").or_insert(json!([0.0, 0.0, 0.0]));
+        shift(t);
+    };
+    for inflow in case["inflows"].as_array_mut().unwrap() {
+        let region = &mut inflow["region"];
+        if region["type"] == "box" {
+            shift(&mut region["min"]);
+            shift(&mut region["max"]);
+        } else {
+            translate(region);
+        }
+    }
+    for wall in case["walls"].as_array_mut().unwrap() {
+        let shape = &mut wall["shape"];
+        match shape["type"].as_str().unwrap() {
+            "plane" => shift(&mut shape["point"]),
+            "cylinder" => {
+                shift(&mut shape["axis_start"]);
+                shift(&mut shape["axis_end"]);
+            }
+            _ => translate(shape),
+        }
+    }
+    case
+}
+
+/// CAD exports often carry plant coordinates, where f32 positions resolve little (6e-5 m at 1 km).
+/// The same case moved 1-2 km from the origin is simulated about its centre in whole metres and
+/// runs exactly as at the origin: the same checkpoint, byte for byte, and time series; its VTK
+/// particles and wall meshes are the original's plus the translation, written in f64.
+#[test]
+fn a_case_far_from_the_origin_runs_as_at_the_origin() {
+    let dir = scratch("far");
+    let face = support::flat_mesh_stl("far-face", -0.08, -0.03, 0.04, 0.26, 1);
+    let floor = support::flat_mesh_stl("far-floor", -0.1, -0.1, 0.4, 0.02, 4);
+    let mut case = flow_case(0.2, 0.03);
+    case["time"]["end_time"] = json!(0.1);
+    case["particle_sets"][0]["fill"] = json!({"min": [0.2, -0.05, 0.04], "max": [0.28, 0.05, 0.08]});
+    case["inflows"].as_array_mut().unwrap().push(json!({"particle_set": "beads", "mass_rate": 0.1, "stop": 0.1,
+        "region": {"type": "stl_face", "file": face}}));
+    let walls = case["walls"].as_array_mut().unwrap();
+    walls.push(json!({"name": "floor", "material": "steel", "shape": {"type": "stl", "file": floor}}));
+    walls.push(
+        json!({"name": "roll", "material": "steel", "shape": {"type": "cylinder", "axis_start": [0.0, -0.1, 0.05],
+        "axis_end": [0.0, 0.1, 0.05], "radius": 0.02, "rpm": 30.0}}),
+    );
+    let shift = [1000.0, -2000.0, 500.0];
+    let run = |name: &str, case: &Value| {
+        let sub = dir.join(name);
+        std::fs::create_dir_all(&sub).unwrap();
+        let path = write_case(&sub, case);
+        let (ok, check, e) = granflow(&["check", path.to_str().unwrap()]);
+        assert!(ok, "{e}");
+        let out = sub.join("out");
+        let (ok, _, e) = granflow(&["run", path.to_str().unwrap(), "--out", out.to_str().unwrap(), "--backend", "cpu"]);
+        assert!(ok, "{e}");
+        (out, check)
+    };
+    let (near, near_check) = run("near", &case);
+    let (far, far_check) = run("far", &translated(&case, shift));
+    assert!(near_check.contains("m from the origin, the domain's farthest coordinate"), "{near_check}");
+    assert!(far_check.contains("m from (1000, -2000, 500) m, the domain's farthest coordinate"), "{far_check}");
+    let read = |out: &Path, file: &str| std::fs::read(out.join(file)).unwrap();
+    assert!(read(&near, "checkpoint.bin") == read(&far, "checkpoint.bin"), "the states differ");
+    assert_eq!(read(&near, "timeseries.csv"), read(&far, "timeseries.csv"));
+    let mut compared = 0;
+    for entry in std::fs::read_dir(near.join("vtk")).unwrap() {
+        let name = entry.unwrap().file_name();
+        let points = |out: &Path| granflow::output::vtk::read_points(&out.join("vtk").join(&name)).unwrap();
+        let (at_origin, moved) = (points(&near), points(&far));
+        assert_eq!(at_origin.len(), moved.len(), "{name:?}");
+        for (a, b) in at_origin.iter().zip(&moved) {
+            assert!((0..3).all(|k| (a[k] + shift[k] - b[k]).abs() < 1e-9), "{name:?}: {a:?} + {shift:?} vs {b:?}");
+        }
+        compared += at_origin.len();
+    }
+    println!("{compared} points compared");
+    assert!(compared > 1000, "{compared} points compared");
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -60,6 +60,45 @@ pub struct Case {
     pub numerics: Numerics,
 }
 
+impl Case {
+    /// The same case with every place in it (the domain, fills, inflow regions, wall positions and
+    /// STL translations) moved by `by` [m]; directions, sizes and velocities are unchanged.
+    pub fn translated(&self, by: Vec3) -> Case {
+        let shift = |p: &mut Vec3| {
+            for k in 0..3 {
+                p[k] += by[k];
+            }
+        };
+        let mut case = self.clone();
+        shift(&mut case.domain.min);
+        shift(&mut case.domain.max);
+        for fill in case.particle_sets.iter_mut().filter_map(|s| s.fill.as_mut()) {
+            shift(&mut fill.min);
+            shift(&mut fill.max);
+        }
+        for inflow in &mut case.inflows {
+            match &mut inflow.region {
+                InflowRegion::Box { min, max } => {
+                    shift(min);
+                    shift(max);
+                }
+                InflowRegion::StlFace { transform, .. } => shift(&mut transform.translation),
+            }
+        }
+        for wall in &mut case.walls {
+            match &mut wall.shape {
+                WallShape::Stl { transform, .. } => shift(&mut transform.translation),
+                WallShape::Plane { point, .. } => shift(point),
+                WallShape::Cylinder { axis_start, axis_end, .. } => {
+                    shift(axis_start);
+                    shift(axis_end);
+                }
+            }
+        }
+        case
+    }
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Domain {

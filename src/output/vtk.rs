@@ -13,10 +13,44 @@ use std::path::Path;
 use super::atomic::{write_atomic, write_atomic_with};
 use super::csv::push_number;
 
+/// Point coordinates: f32 as the simulation holds them, or f64 where the writer has moved them
+/// back to case coordinates far from the origin (`World::origin`), which f32 would round.
+#[derive(Debug, Clone, Copy)]
+pub enum Points<'a> {
+    Single(&'a [[f32; 3]]),
+    Double(&'a [[f64; 3]]),
+}
+
+impl Default for Points<'_> {
+    fn default() -> Self {
+        Points::Single(&[])
+    }
+}
+
+impl<'a> Points<'a> {
+    pub fn len(&self) -> usize {
+        match self {
+            Points::Single(p) => p.len(),
+            Points::Double(p) => p.len(),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    fn values(&self) -> Values<'a> {
+        match *self {
+            Points::Single(p) => Values::Float32(p.as_flattened()),
+            Points::Double(p) => Values::Float64(p.as_flattened()),
+        }
+    }
+}
+
 /// Particles as points, with per-point data arrays; every array has one entry per position.
 #[derive(Debug, Clone, Default)]
 pub struct PointCloud<'a> {
-    pub positions: &'a [[f32; 3]],
+    pub positions: Points<'a>,
     pub scalars: Vec<(&'a str, &'a [f32])>,
     pub vectors: Vec<(&'a str, &'a [[f32; 3]])>,
     pub integers: Vec<(&'a str, &'a [u32])>,
@@ -24,7 +58,7 @@ pub struct PointCloud<'a> {
 
 impl<'a> PointCloud<'a> {
     /// A cloud without data arrays; push onto the public fields to add some.
-    pub fn new(positions: &'a [[f32; 3]]) -> Self {
+    pub fn new(positions: Points<'a>) -> Self {
         Self { positions, ..Self::default() }
     }
 }
@@ -57,7 +91,7 @@ pub fn write_points_vtp(path: &Path, cloud: &PointCloud) -> io::Result<()> {
 /// triangle.
 pub fn write_mesh_vtp(
     path: &Path,
-    vertices: &[[f32; 3]],
+    vertices: Points,
     triangles: &[[u32; 3]],
     cell_scalars: Vec<(&str, &[f32])>,
 ) -> io::Result<()> {
@@ -130,6 +164,7 @@ impl PvdSeries {
 
 enum Values<'a> {
     Float32(&'a [f32]),
+    Float64(&'a [f64]),
     UInt32(&'a [u32]),
     Int32(&'a [i32]),
 }
@@ -138,6 +173,7 @@ impl Values<'_> {
     fn vtk_type(&self) -> &'static str {
         match self {
             Values::Float32(_) => "Float32",
+            Values::Float64(_) => "Float64",
             Values::UInt32(_) => "UInt32",
             Values::Int32(_) => "Int32",
         }
@@ -146,6 +182,7 @@ impl Values<'_> {
     fn len(&self) -> usize {
         match self {
             Values::Float32(values) => values.len(),
+            Values::Float64(values) => values.len(),
             Values::UInt32(values) => values.len(),
             Values::Int32(values) => values.len(),
         }
@@ -154,6 +191,7 @@ impl Values<'_> {
     fn extend_little_endian(&self, bytes: &mut Vec<u8>) {
         match self {
             Values::Float32(values) => bytes.extend(values.iter().flat_map(|value| value.to_le_bytes())),
+            Values::Float64(values) => bytes.extend(values.iter().flat_map(|value| value.to_le_bytes())),
             Values::UInt32(values) => bytes.extend(values.iter().flat_map(|value| value.to_le_bytes())),
             Values::Int32(values) => bytes.extend(values.iter().flat_map(|value| value.to_le_bytes())),
         }
@@ -179,7 +217,7 @@ struct Cells {
 }
 
 struct PolyData<'a> {
-    points: &'a [[f32; 3]],
+    points: Points<'a>,
     cells: Cells,
     point_data: Vec<DataArray<'a>>,
     cell_data: Vec<DataArray<'a>>,
@@ -209,7 +247,7 @@ fn write_polydata(path: &Path, poly_data: &PolyData) -> io::Result<()> {
         write_data_section(
             writer,
             "Points",
-            &[DataArray { name: "Points", components: 3, values: Values::Float32(poly_data.points.as_flattened()) }],
+            &[DataArray { name: "Points", components: 3, values: poly_data.points.values() }],
         )?;
         write_data_section(
             writer,
@@ -244,7 +282,7 @@ fn write_data_section(writer: &mut BufWriter<File>, element: &str, arrays: &[Dat
 
 /// Base64 of the UInt32 byte count followed by the values, encoded as a single stream.
 fn encode_array_payload(values: &Values) -> io::Result<String> {
-    let byte_count = values.len() * 4;
+    let byte_count = values.len() * if matches!(values, Values::Float64(_)) { 8 } else { 4 };
     let header = u32::try_from(byte_count).map_err(|_| {
         io::Error::new(
             io::ErrorKind::InvalidInput,
@@ -312,27 +350,54 @@ fn push_base64(encoded: &mut String, bytes: &[u8]) {
     }
 }
 
+/// Decodes base64 (RFC 4648, padded), as `push_base64` writes it.
+fn decode_base64(text: &str) -> io::Result<Vec<u8>> {
+    let bad = |what: String| io::Error::new(io::ErrorKind::InvalidData, what);
+    if !text.len().is_multiple_of(4) {
+        return Err(bad(format!("base64 length {} is not a multiple of 4", text.len())));
+    }
+    let mut bytes = Vec::with_capacity(text.len() / 4 * 3);
+    for quad in text.as_bytes().chunks(4) {
+        let padding = quad.iter().rev().take_while(|&&character| character == b'=').count();
+        let mut group = 0u32;
+        for &character in &quad[..4 - padding] {
+            let sextet = BASE64_ALPHABET
+                .iter()
+                .position(|&letter| letter == character)
+                .ok_or_else(|| bad(format!("invalid base64 character {:?}", char::from(character))))?;
+            group = (group << 6) | sextet as u32;
+        }
+        group <<= 6 * padding;
+        bytes.extend_from_slice(&group.to_be_bytes()[1..4 - padding]);
+    }
+    Ok(bytes)
+}
+
+/// The point coordinates of a PolyData file this module wrote (Float32 or Float64), in f64: for
+/// checks of what a run wrote.
+pub fn read_points(path: &Path) -> io::Result<Vec<[f64; 3]>> {
+    let xml = std::fs::read_to_string(path)?;
+    let bad = |what: &str| invalid_input(path, what.to_string());
+    let marker = xml.find("Name=\"Points\"").ok_or_else(|| bad("no Points array"))?;
+    let tag_start = xml[..marker].rfind('<').ok_or_else(|| bad("no Points tag"))?;
+    let content_start = marker + xml[marker..].find('>').ok_or_else(|| bad("an unclosed Points tag"))? + 1;
+    let content_end =
+        content_start + xml[content_start..].find("</DataArray>").ok_or_else(|| bad("an unclosed Points array"))?;
+    let decoded = decode_base64(xml[content_start..content_end].trim())?;
+    let payload = decoded.get(4..).ok_or_else(|| bad("a Points array without its header"))?;
+    let values: Vec<f64> = if xml[tag_start..content_start].contains("type=\"Float64\"") {
+        payload.chunks_exact(8).map(|w| f64::from_le_bytes(w.try_into().unwrap())).collect()
+    } else {
+        payload.chunks_exact(4).map(|w| f32::from_le_bytes(w.try_into().unwrap()) as f64).collect()
+    };
+    Ok(values.chunks_exact(3).map(|p| [p[0], p[1], p[2]]).collect())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::output::fresh_test_dir;
     use std::fs;
-
-    fn decode_base64(text: &str) -> Vec<u8> {
-        assert_eq!(text.len() % 4, 0, "base64 length {} is not a multiple of 4", text.len());
-        let sextet = |character: u8| -> u32 {
-            let position = BASE64_ALPHABET.iter().position(|&letter| letter == character);
-            position.unwrap_or_else(|| panic!("invalid base64 character {:?}", char::from(character))) as u32
-        };
-        let mut bytes = Vec::new();
-        for quad in text.as_bytes().chunks(4) {
-            let padding = quad.iter().rev().take_while(|&&character| character == b'=').count();
-            let group = quad[..4 - padding].iter().fold(0, |group, &character| (group << 6) | sextet(character))
-                << (6 * padding);
-            bytes.extend_from_slice(&group.to_be_bytes()[1..4 - padding]);
-        }
-        bytes
-    }
 
     struct WrittenArray {
         opening_tag: String,
@@ -346,7 +411,7 @@ mod tests {
         let tag_start = xml[..=marker_at].rfind('<').unwrap();
         let content_start = marker_at + xml[marker_at..].find('>').unwrap() + 1;
         let content_end = content_start + xml[content_start..].find("</DataArray>").unwrap();
-        let decoded = decode_base64(xml[content_start..content_end].trim());
+        let decoded = decode_base64(xml[content_start..content_end].trim()).unwrap();
         let header = u32::from_le_bytes(decoded[..4].try_into().unwrap());
         WrittenArray { opening_tag: xml[tag_start..content_start].to_string(), header, payload: decoded[4..].to_vec() }
     }
@@ -382,12 +447,12 @@ mod tests {
             let mut encoded = String::new();
             push_base64(&mut encoded, input.as_bytes());
             assert_eq!(encoded, expected, "base64 of {input:?}");
-            assert_eq!(decode_base64(&encoded), input.as_bytes());
+            assert_eq!(decode_base64(&encoded).unwrap(), input.as_bytes());
         }
         let all_bytes: Vec<u8> = (0..=255).collect();
         let mut encoded = String::new();
         push_base64(&mut encoded, &all_bytes);
-        assert_eq!(decode_base64(&encoded), all_bytes);
+        assert_eq!(decode_base64(&encoded).unwrap(), all_bytes);
     }
 
     #[test]
@@ -398,7 +463,7 @@ mod tests {
         let radii = [0.001, 0.0015, 0.002];
         let velocities = [[1.0, 2.0, 3.0], [-4.0, 5.5, f32::MIN_POSITIVE], [7.0, 8.0, 9.0]];
         let ids = [7, u32::MAX, 0];
-        let mut cloud = PointCloud::new(&positions);
+        let mut cloud = PointCloud::new(Points::Single(&positions));
         cloud.scalars.push(("radius_m", &radii));
         cloud.vectors.push(("velocity_m_per_s", &velocities));
         cloud.integers.push(("id", &ids));
@@ -455,7 +520,7 @@ mod tests {
         let dir = fresh_test_dir("vtk_empty_cloud");
         let path = dir.join("empty.vtp");
 
-        write_points_vtp(&path, &PointCloud::new(&[])).unwrap();
+        write_points_vtp(&path, &PointCloud::new(Points::Single(&[]))).unwrap();
 
         let xml = fs::read_to_string(&path).unwrap();
         assert!(xml.contains("NumberOfPoints=\"0\""));
@@ -468,7 +533,7 @@ mod tests {
         let dir = fresh_test_dir("vtk_wrong_length");
         let path = dir.join("particles.vtp");
         let positions = [[0.0; 3]; 2];
-        let mut cloud = PointCloud::new(&positions);
+        let mut cloud = PointCloud::new(Points::Single(&positions));
         cloud.scalars.push(("radius_m", &[0.001]));
 
         let error = write_points_vtp(&path, &cloud).unwrap_err();
@@ -487,7 +552,7 @@ mod tests {
         let triangles = [[0, 1, 2], [0, 2, 3]];
         let wear = [0.5, 1.25];
 
-        write_mesh_vtp(&path, &vertices, &triangles, vec![("wear_m", &wear)]).unwrap();
+        write_mesh_vtp(&path, Points::Single(&vertices), &triangles, vec![("wear_m", &wear)]).unwrap();
         let xml = fs::read_to_string(&path).unwrap();
 
         assert!(xml.contains(
@@ -512,11 +577,12 @@ mod tests {
         let path = dir.join("walls.vtp");
         let vertices = [[0.0; 3]; 3];
 
-        let error = write_mesh_vtp(&path, &vertices, &[[0, 1, 3]], Vec::new()).unwrap_err();
+        let error = write_mesh_vtp(&path, Points::Single(&vertices), &[[0, 1, 3]], Vec::new()).unwrap_err();
         assert_eq!(error.kind(), io::ErrorKind::InvalidInput);
         assert!(error.to_string().contains("vertex 3"), "{error}");
 
-        let error = write_mesh_vtp(&path, &vertices, &[[0, 1, 2]], vec![("wear_m", &[1.0, 2.0])]).unwrap_err();
+        let error =
+            write_mesh_vtp(&path, Points::Single(&vertices), &[[0, 1, 2]], vec![("wear_m", &[1.0, 2.0])]).unwrap_err();
         assert_eq!(error.kind(), io::ErrorKind::InvalidInput);
         assert!(file_names_in(&dir).is_empty());
     }

@@ -89,7 +89,11 @@ impl Timing {
 }
 
 pub struct World {
+    /// The case as written (its coordinates the user's).
     pub case: Case,
+    /// Where the simulation's origin lies in the case's coordinates (`internal_origin`): every
+    /// position in the world and its states is relative to it; writers add it back.
+    pub origin: DVec3,
     pub case_dir: PathBuf,
     pub file: String,
     pub params: SimParams,
@@ -289,8 +293,12 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
         }
     }
 
-    let domain_min = DVec3::from(case.domain.min);
-    let domain_max = DVec3::from(case.domain.max);
+    // Positions are f32 (physics.md, section 8): a domain far from the origin is simulated about
+    // `origin`, and everything placed is moved by -origin; names and messages keep the case's own.
+    let origin = internal_origin(&case.domain);
+    let geometry = case.translated((-origin).to_array());
+    let domain_min = DVec3::from(geometry.domain.min);
+    let domain_max = DVec3::from(geometry.domain.max);
     let grid = GridSpec::covering(domain_min.as_vec3(), domain_max.as_vec3(), (2.0 * max_radius + bridge_reach) as f32);
     let grid_bytes = (grid.num_cells() as u64 + 1) * 8;
     if grid_bytes > case.numerics.max_grid_memory {
@@ -312,13 +320,14 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
         file,
         domain_min: domain_min.as_vec3(),
         domain_max: domain_max.as_vec3(),
+        origin,
         wall_material_index: &wall_index,
     };
-    let mut wall_set = walls::build(&case.walls, &ctx, &mut warnings)?;
+    let mut wall_set = walls::build(&geometry.walls, &ctx, &mut warnings)?;
     wall_set.wall_cells = walls::bin_walls(&wall_set.primitives, &grid, (max_radius + bridge_reach) as f32);
 
     let mut inflows = Vec::new();
-    for (i, inflow) in case.inflows.iter().enumerate() {
+    for (i, inflow) in geometry.inflows.iter().enumerate() {
         let kind = case.particle_sets.iter().position(|s| s.name == inflow.particle_set).unwrap();
         let shape = match &inflow.region {
             InflowRegion::Box { min, max } => InflowShape::Box { min: DVec3::from(*min), max: DVec3::from(*max) },
@@ -347,10 +356,10 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
                         format!("{} ({field}.file)", case_dir.join(stl).display()),
                         format!(
                             "the face, from {} to {} m, is not inside the domain, {} to {} m",
-                            point(lo.to_array().map(|c| c.to_string())),
-                            point(hi.to_array().map(|c| c.to_string())),
-                            point(domain_min.to_array().map(|c| c.to_string())),
-                            point(domain_max.to_array().map(|c| c.to_string()))
+                            point((lo.as_dvec3() + origin).as_vec3().to_array().map(|c| c.to_string())),
+                            point((hi.as_dvec3() + origin).as_vec3().to_array().map(|c| c.to_string())),
+                            point(case.domain.min.map(|c| c.to_string())),
+                            point(case.domain.max.map(|c| c.to_string()))
                         ),
                         format!(
                             "move the face with {field}.transform.translation (and set its scale to 0.001 if the STL \
@@ -392,7 +401,7 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
 
     let mut initial = Particles::default();
     let mut next_id = 0u32;
-    for (set_index, (set, kind)) in case.particle_sets.iter().zip(&kinds).enumerate() {
+    for (set_index, (set, kind)) in geometry.particle_sets.iter().zip(&kinds).enumerate() {
         if let Some(fill) = &set.fill {
             let (lo, hi) = (DVec3::from(fill.min), DVec3::from(fill.max));
             let v = fill.velocity.map_or(Vec3::ZERO, |v| DVec3::from(v).as_vec3());
@@ -490,6 +499,7 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
     let neighbour_skin = case.numerics.neighbour_skin.unwrap_or(DEFAULT_SKIN_DIAMETERS * 2.0 * min_radius) as f32;
     Ok(World {
         case,
+        origin,
         case_dir: case_dir.to_path_buf(),
         file: file.to_string(),
         params,
@@ -509,6 +519,15 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
         particle_estimate,
         warnings,
     })
+}
+
+/// Where the simulation puts its origin, in case coordinates: 0, unless the domain's centre is
+/// farther from the origin than the domain's diagonal (CAD plant coordinates, say), then that
+/// centre rounded to whole metres. Positions are f32 and resolve 2^-24 of their magnitude.
+pub fn internal_origin(domain: &crate::case::Domain) -> DVec3 {
+    let (min, max) = (DVec3::from(domain.min), DVec3::from(domain.max));
+    let centre = 0.5 * (min + max);
+    if centre.length() > (max - min).length() { centre.round() } else { DVec3::ZERO }
 }
 
 /// Default Verlet skin in smallest diameters: LIGGGHTS' benchmark input uses 0.2 d too. A wider

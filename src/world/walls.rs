@@ -209,6 +209,8 @@ pub struct WallContext<'a> {
     pub file: &'a str,
     pub domain_min: Vec3,
     pub domain_max: Vec3,
+    /// The simulation's origin in case coordinates (`world::internal_origin`), for messages.
+    pub origin: DVec3,
     pub wall_material_index: &'a dyn Fn(&str) -> u32,
 }
 
@@ -263,6 +265,7 @@ pub fn build(walls: &[Wall], ctx: &WallContext, warnings: &mut Vec<String>) -> R
                 let loaded = load_case_stl(&path, transform, &format!("walls[{index}].shape"), domain_size, warnings)?;
                 let (lo, hi) = bounds(&loaded.triangles);
                 if hi.cmplt(ctx.domain_min).any() || lo.cmpgt(ctx.domain_max).any() {
+                    let (lo, hi) = ((lo.as_dvec3() + ctx.origin).as_vec3(), (hi.as_dvec3() + ctx.origin).as_vec3());
                     warnings.push(format!(
                         "walls[{index}] (`{}`) lies entirely outside the domain, from ({}, {}, {}) to ({}, {}, {}) m: no particle \
                          can touch it; check its transform",
