@@ -851,6 +851,34 @@ fn inflow_face_in_millimetres_or_outside_the_domain() {
     );
 }
 
+/// An STL exported in plant coordinates is rounded in the file (f32): at 10 km from its origin a
+/// coordinate resolves 9.8e-4 m, 20 % of the beads' 5 mm radius. Brought into the domain by its
+/// translation it loads, with a warning; the same mesh stored about its own origin gets none.
+#[test]
+fn an_stl_in_plant_coordinates_is_warned_about() {
+    let square = |x0: f32| -> Vec<Triangle> {
+        let [a, b] = [x0 + 0.03, x0 + 0.07];
+        vec![[[a, 0.03, 0.02], [b, 0.03, 0.02], [b, 0.07, 0.02]], [[a, 0.03, 0.02], [b, 0.07, 0.02], [a, 0.07, 0.02]]]
+    };
+    let wall = |translation: f64| {
+        let case = with_stl_wall(base_case(), "ledge.stl", 1.0);
+        with(case, "/walls/1/shape/transform/translation", json!([translation, 0.0, 0.0]))
+    };
+    let s = Scratch::new("stl_in_plant_coordinates");
+    s.write("ledge.stl", &ascii_stl("solid ledge", &square(10_000.0)));
+    let stdout = accepted_in(&s, &wall(-10_000.0));
+    assert!(
+        stdout.contains(
+            "ledge.stl: its vertices lie up to 10000.07 file units from the file's origin, where the f32 it stores \
+             them in resolves 9.77e-4 m, 20 % of the smallest particle radius"
+        ) && stdout.contains("place it with walls[1].shape.transform.translation"),
+        "{stdout}"
+    );
+    s.write("ledge.stl", &ascii_stl("solid ledge", &square(0.0)));
+    let stdout = accepted_in(&s, &wall(0.0));
+    assert!(!stdout.contains("file's origin"), "{stdout}");
+}
+
 #[test]
 fn grid_that_would_not_fit_in_memory() {
     let huge = |size: f64| {

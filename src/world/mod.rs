@@ -321,6 +321,7 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
         domain_min: domain_min.as_vec3(),
         domain_max: domain_max.as_vec3(),
         origin,
+        min_radius,
         wall_material_index: &wall_index,
     };
     let mut wall_set = walls::build(&geometry.walls, &ctx, &mut warnings)?;
@@ -334,7 +335,14 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
             InflowRegion::StlFace { file: stl, transform } => {
                 let field = format!("inflows[{i}].region");
                 let domain_size = (domain_max - domain_min).length() as f32;
-                let loaded = walls::load_case_stl(&case_dir.join(stl), transform, &field, domain_size, &mut warnings)?;
+                let loaded = walls::load_case_stl(
+                    &case_dir.join(stl),
+                    transform,
+                    &field,
+                    domain_size,
+                    min_radius,
+                    &mut warnings,
+                )?;
                 let triangles: Vec<[DVec3; 3]> = loaded.triangles.iter().map(|t| t.map(|v| v.as_dvec3())).collect();
                 let normal_sum: DVec3 = triangles.iter().map(|[a, b, c]| (*b - *a).cross(*c - *a)).sum();
                 let normal = normal_sum.normalize_or_zero();

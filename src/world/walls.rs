@@ -28,6 +28,8 @@ pub struct WallSet {
 pub struct StlTriangles {
     pub triangles: Vec<[Vec3; 3]>,
     pub degenerate: usize,
+    /// The largest coordinate magnitude the file stores, in its own units.
+    pub file_reach: f32,
 }
 
 fn rotation(t: &Transform) -> DMat3 {
@@ -41,13 +43,15 @@ pub fn apply_transform(t: &Transform, p: DVec3) -> DVec3 {
 
 /// `load_stl` of the STL a case names in `field` (`walls[0].shape`, `inflows[0].region`: its
 /// `file` and `transform`), with errors located there; an STL at scale 1 spanning more than 50
-/// domain diagonals (`domain_size`) is refused as millimetres; skipped degenerate triangles are
-/// warned about.
+/// domain diagonals (`domain_size`) is refused as millimetres; skipped degenerate triangles, and
+/// a file whose own f32 coordinates resolve less than 1 % of `min_radius` (a mesh exported in
+/// plant coordinates), are warned about.
 pub fn load_case_stl(
     path: &Path,
     transform: &Transform,
     field: &str,
     domain_size: f32,
+    min_radius: f64,
     warnings: &mut Vec<String>,
 ) -> Result<StlTriangles, InputError> {
     let loaded = load_stl(path, transform)
@@ -58,6 +62,17 @@ pub fn load_case_stl(
             format!("{} ({field}.file)", path.display()),
             format!("spans {size:.1} m against a domain of {domain_size:.2} m: it looks like millimetres"),
             format!("set {field}.transform.scale to 0.001: CAD exports are often in mm"),
+        ));
+    }
+    let reach = loaded.file_reach;
+    let stored = (reach.next_up() - reach) as f64 * transform.scale;
+    if stored > 0.01 * min_radius {
+        warnings.push(format!(
+            "{}: its vertices lie up to {reach} file units from the file's origin, where the f32 it stores them in \
+             resolves {stored:.2e} m, {:.0} % of the smallest particle radius: the mesh is rounded in the file \
+             itself; export it about a local origin and place it with {field}.transform.translation",
+            path.display(),
+            100.0 * stored / min_radius
         ));
     }
     if loaded.degenerate > 0 {
@@ -100,6 +115,7 @@ pub fn load_stl(path: &Path, transform: &Transform) -> Result<StlTriangles, Inpu
         if is_ascii { read_ascii_stl(bytes, &file)? } else { read_binary_stl(&bytes, &file)? };
     let mut triangles = Vec::new();
     let mut degenerate = 0;
+    let file_reach = raw_triangles.iter().flatten().flatten().fold(0.0f32, |m, c| m.max(c.abs()));
     for (index, tri) in raw_triangles.iter().enumerate() {
         let raw = tri.map(|v| DVec3::new(v[0] as f64, v[1] as f64, v[2] as f64));
         if raw.iter().any(|v| !v.is_finite()) {
@@ -132,7 +148,7 @@ pub fn load_stl(path: &Path, transform: &Transform) -> Result<StlTriangles, Inpu
             "check the export: the mesh is empty or every triangle is degenerate",
         ));
     }
-    Ok(StlTriangles { triangles, degenerate })
+    Ok(StlTriangles { triangles, degenerate, file_reach })
 }
 
 /// Binary STL: 80-byte header, u32 triangle count, 50 bytes per triangle (normal, three vertices,
@@ -211,6 +227,8 @@ pub struct WallContext<'a> {
     pub domain_max: Vec3,
     /// The simulation's origin in case coordinates (`world::internal_origin`), for messages.
     pub origin: DVec3,
+    /// The smallest particle radius [m], which wall meshes must resolve.
+    pub min_radius: f64,
     pub wall_material_index: &'a dyn Fn(&str) -> u32,
 }
 
@@ -262,7 +280,8 @@ pub fn build(walls: &[Wall], ctx: &WallContext, warnings: &mut Vec<String>) -> R
         match &wall.shape {
             WallShape::Stl { file, transform, surface_velocity } => {
                 let path = ctx.case_dir.join(file);
-                let loaded = load_case_stl(&path, transform, &format!("walls[{index}].shape"), domain_size, warnings)?;
+                let field = format!("walls[{index}].shape");
+                let loaded = load_case_stl(&path, transform, &field, domain_size, ctx.min_radius, warnings)?;
                 let (lo, hi) = bounds(&loaded.triangles);
                 if hi.cmplt(ctx.domain_min).any() || lo.cmpgt(ctx.domain_max).any() {
                     let (lo, hi) = ((lo.as_dvec3() + ctx.origin).as_vec3(), (hi.as_dvec3() + ctx.origin).as_vec3());
