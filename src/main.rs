@@ -192,23 +192,34 @@ fn check(case: &Path) -> Result<()> {
             pair.contact_time / t.dt,
             100.0 * pair.max_overlap / r
         );
-        let walls = world.wall_material_names.iter().enumerate().map(|(j, wall)| {
-            (format!("on wall material `{wall}`"), impact(&world.contacts.wall[m * n_wall + j], mass, r))
-        });
-        let pairs = std::iter::once(("on each other".to_string(), &world.contacts.particle[m * n + m], 0.5 * r)).chain(
+        // Each partner of the smallest spheres: (how they meet it, its contact, m*, R*): another
+        // such sphere, then each wall material.
+        let partners = std::iter::once((None, &world.contacts.particle[m * n + m], 0.5 * mass, 0.5 * r)).chain(
             world
                 .wall_material_names
                 .iter()
                 .enumerate()
-                .map(|(j, wall)| (format!("on wall material `{wall}`"), &world.contacts.wall[m * n_wall + j], r)),
+                .map(|(j, wall)| (Some(wall), &world.contacts.wall[m * n_wall + j], mass, r)),
         );
-        let unresolved: Vec<String> = pairs
-            .filter(|_| gravity > 0.0)
-            .filter_map(|(what, params, r_eff)| {
-                let resting = granflow::physics::contact::overlap_at_force(params, mass * gravity, r_eff);
-                (resting < resolution).then(|| format!("{resting:.2e} m {what}"))
-            })
-            .collect();
+        let mut unresolved = Vec::new();
+        for (wall, params, m_eff, r_eff) in partners {
+            let on = wall.map_or("on each other".to_string(), |w| format!("on wall material `{w}`"));
+            let resting = granflow::physics::contact::overlap_at_force(params, mass * gravity, r_eff);
+            if gravity > 0.0 && resting < resolution {
+                unresolved.push(format!("{resting:.2e} m {on}"));
+            }
+            let percent = 100.0 * impact(params, m_eff, r_eff).max_overlap / r;
+            if percent > 100.0 * granflow::stepper::BLOWUP_OVERLAP as f64 {
+                let what = if wall.is_some() { on } else { "meeting each other".to_string() };
+                warnings.push(format!(
+                    "`{}`: the smallest spheres {what} at 1 m/s overlap {percent:.2} % of their radius, beyond the \
+                     {:.0} % at which a run stops: raise the stiffness (or Young's modulus), unless impacts are \
+                     much slower",
+                    kind.name,
+                    100.0 * granflow::stepper::BLOWUP_OVERLAP
+                ));
+            }
+        }
         if !unresolved.is_empty() {
             warnings.push(format!(
                 "`{}`: the smallest spheres resting under their weight overlap {}, less than the {resolution:.2e} m \
@@ -218,18 +229,6 @@ fn check(case: &Path) -> Result<()> {
                 kind.name,
                 unresolved.join(", ")
             ));
-        }
-        for (what, profile) in std::iter::once(("meeting each other".to_string(), pair)).chain(walls) {
-            let percent = 100.0 * profile.max_overlap / r;
-            if percent > 100.0 * granflow::stepper::BLOWUP_OVERLAP as f64 {
-                warnings.push(format!(
-                    "`{}`: the smallest spheres {what} at 1 m/s overlap {percent:.2} % of their radius, beyond the \
-                     {:.0} % at which a run stops: raise the stiffness (or Young's modulus), unless impacts are \
-                     much slower",
-                    kind.name,
-                    100.0 * granflow::stepper::BLOWUP_OVERLAP
-                ));
-            }
         }
     }
     for w in &warnings {

@@ -610,7 +610,7 @@ fn stopped(log: &mut Log, out_dir: &Path, blowup: &crate::stepper::Blowup) -> an
              original), and continue with `granflow run --resume {}`; or fix the original and rerun it with \
              --overwrite.",
             out_dir.join(CHECKPOINT).display(),
-            out_dir.join("case.json").display(),
+            out_dir.join(CASE_COPY).display(),
             out_dir.display()
         )
     } else {

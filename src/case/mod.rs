@@ -616,61 +616,36 @@ fn matches_unexpected(value: &serde_json::Value, unexpected: &str) -> bool {
     }
 }
 
-/// Every place below `value` (itself included) holding the `unexpected` value.
-fn find_unexpected(value: &serde_json::Value, unexpected: &str, at: &mut Vec<Step>, found: &mut Vec<Vec<Step>>) {
-    if matches_unexpected(value, unexpected) {
+/// Every place below `value` (itself included, at path `at`) that `is_match` accepts, given its
+/// path and its value.
+fn find_places(
+    value: &serde_json::Value,
+    is_match: &dyn Fn(&[Step], &serde_json::Value) -> bool,
+    at: &mut Vec<Step>,
+    found: &mut Vec<Vec<Step>>,
+) {
+    if is_match(at, value) {
         found.push(at.clone());
     }
-    match value {
-        serde_json::Value::Object(map) => {
-            for (k, v) in map {
-                at.push(Step::Key(k.clone()));
-                find_unexpected(v, unexpected, at, found);
-                at.pop();
-            }
-        }
-        serde_json::Value::Array(items) => {
-            for (i, v) in items.iter().enumerate() {
-                at.push(Step::Index(i));
-                find_unexpected(v, unexpected, at, found);
-                at.pop();
-            }
-        }
-        _ => {}
-    }
-}
-
-/// Every object below `value` (itself included) holding `key`: the paths to that key.
-fn find_key(value: &serde_json::Value, key: &str, at: &mut Vec<Step>, found: &mut Vec<Vec<Step>>) {
-    match value {
-        serde_json::Value::Object(map) => {
-            for (k, v) in map {
-                at.push(Step::Key(k.clone()));
-                if k == key {
-                    found.push(at.clone());
-                }
-                find_key(v, key, at, found);
-                at.pop();
-            }
-        }
-        serde_json::Value::Array(items) => {
-            for (i, v) in items.iter().enumerate() {
-                at.push(Step::Index(i));
-                find_key(v, key, at, found);
-                at.pop();
-            }
-        }
-        _ => {}
+    let children: Vec<(Step, &serde_json::Value)> = match value {
+        serde_json::Value::Object(map) => map.iter().map(|(k, v)| (Step::Key(k.clone()), v)).collect(),
+        serde_json::Value::Array(items) => items.iter().enumerate().map(|(i, v)| (Step::Index(i), v)).collect(),
+        _ => Vec::new(),
+    };
+    for (step, child) in children {
+        at.push(step);
+        find_places(child, is_match, at, found);
+        at.pop();
     }
 }
 
 /// Serde loses the path inside internally tagged enums (`size`, `normal_model`, `shape`,
 /// `region`): it reports the enum's path, and the position of the enum's end. Finds the one
-/// place below `path` that `search` finds (it fills the paths below a node).
+/// place strictly below `path` that `is_match` accepts (`find_places`).
 fn locate_below(
     text: &str,
     path: &[Step],
-    search: impl Fn(&serde_json::Value, &mut Vec<Vec<Step>>),
+    is_match: &dyn Fn(&[Step], &serde_json::Value) -> bool,
 ) -> Option<Vec<Step>> {
     let root: serde_json::Value = serde_json::from_str(text).ok()?;
     let mut node = &root;
@@ -681,7 +656,7 @@ fn locate_below(
         };
     }
     let mut found = Vec::new();
-    search(node, &mut found);
+    find_places(node, is_match, &mut Vec::new(), &mut found);
     match found.as_slice() {
         [one] if !one.is_empty() => Some(path.iter().chain(one).cloned().collect()),
         _ => None,
@@ -690,7 +665,7 @@ fn locate_below(
 
 /// The field below `path` holding the offending value (`locate_below`).
 fn locate_unexpected(text: &str, path: &[Step], unexpected: &str) -> Option<Vec<Step>> {
-    locate_below(text, path, |node, found| find_unexpected(node, unexpected, &mut Vec::new(), found))
+    locate_below(text, path, &|_, value| matches_unexpected(value, unexpected))
 }
 
 /// The position of `"key":` in `text` when the case holds it once (" at line L column C", as
@@ -766,7 +741,7 @@ fn parse_error(text: &str, file: &str, e: serde_path_to_error::Error<serde_json:
             (path.clone(), position.clone())
         } else {
             let below = if known {
-                locate_below(text, &path, |node, found| find_key(node, &given, &mut Vec::new(), found))
+                locate_below(text, &path, &|at, _| at.last() == Some(&Step::Key(given.clone())))
             } else {
                 None
             };
