@@ -24,6 +24,8 @@
 @group(0) @binding(16) var<storage, read> primitives: array<WallPrimitive>;
 // Packed by `gpu::contact_pass::pack_wall_cells`: [cell offsets (cells + 1)..., primitives...].
 @group(0) @binding(17) var<storage, read> wall_cells: array<u32>;
+// What the f32 centres cannot hold (integrate.wgsl `drift`): contacts are measured between the full centres.
+@group(0) @binding(18) var<storage, read> position_residual: array<vec4<f32>>;
 
 const MAX_WALL_CANDIDATES: u32 = 16u;
 
@@ -102,40 +104,43 @@ fn wall_velocity(prim: WallPrimitive, q: vec3<f32>) -> vec3<f32> {
 }
 
 struct Touch {
-    point: vec3<f32>,
+    offset: vec3<f32>,
     feature: u32,
     found: bool,
 }
 
-// The closest point of a primitive when it lies within `radius` of x (the sphere, or a bridge's reach).
-fn touching_point(prim: WallPrimitive, x: vec3<f32>, radius: f32) -> Touch {
-    var q: vec3<f32>;
+// The closest point of a primitive to the full centre (x plus residual) when it lies within `radius`
+// (the sphere, or a bridge's reach): its offset from the centre, solved with the centre as origin.
+fn touching_point(prim: WallPrimitive, x: vec3<f32>, residual: vec3<f32>, radius: f32) -> Touch {
+    let a = (prim.a - x) - residual;
+    var offset: vec3<f32>;
     var feature = FEATURE_FACE;
+    let origin = vec3<f32>(0.0);
     if prim.kind == PRIMITIVE_TRIANGLE {
-        let cp = closest_point_on_triangle(x, prim.a, prim.b, prim.c);
-        q = cp.point;
+        let cp = closest_point_on_triangle(origin, a, (prim.b - x) - residual, (prim.c - x) - residual);
+        offset = cp.point;
         feature = cp.feature;
     } else if prim.kind == PRIMITIVE_PLANE {
-        if dot(x - prim.a, prim.b) <= 0.0 {
+        if dot(a, prim.b) >= 0.0 {
             return Touch(vec3<f32>(0.0), 0u, false);
         }
-        q = closest_point_on_plane(x, prim.a, prim.b);
+        offset = closest_point_on_plane(origin, a, prim.b);
     } else {
         let cylinder_radius = prim.c.x;
-        let cp = closest_point_on_cylinder(x, prim.a, prim.b, cylinder_radius);
+        let b = (prim.b - x) - residual;
+        let cp = closest_point_on_cylinder(origin, a, b, cylinder_radius);
         if !cp.found {
             return Touch(vec3<f32>(0.0), 0u, false);
         }
-        let axis = prim.b - prim.a;
-        let radial = x - prim.a - axis * (dot(x - prim.a, axis) / dot(axis, axis));
+        let axis = b - a;
+        let radial = -a - axis * (dot(-a, axis) / dot(axis, axis));
         let inside_contact = prim.c.y > 0.5;
         if (sqrt(dot(radial, radial)) < cylinder_radius) != inside_contact {
             return Touch(vec3<f32>(0.0), 0u, false);
         }
-        q = cp.point;
+        offset = cp.point;
     }
-    let d = q - x;
-    return Touch(q, feature, dot(d, d) < radius * radius);
+    return Touch(offset, feature, dot(offset, offset) < radius * radius);
 }
 
 fn wall_contact_radius(prim: WallPrimitive, radius: f32) -> f32 {
@@ -153,7 +158,9 @@ struct WallCandidate {
     distance2: f32,
     feature: u32,
     primitive: u32,
+    // The contact point (world), and its offset from the full centre.
     point: vec3<f32>,
+    offset: vec3<f32>,
 }
 
 // Nearest first, faces before edges before vertices, then by primitive.
@@ -200,6 +207,7 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
     }
     let dt = params.dt;
     let x = position[i].xyz;
+    let residual = position_residual[i].xyz;
     let radius = position[i].w;
     let v = velocity[i].xyz;
     let mass = velocity[i].w;
@@ -240,7 +248,7 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
                 if pj.w <= 0.0 {
                     continue;
                 }
-                let d = pj.xyz - x;
+                let d = (pj.xyz - x) + (position_residual[j].xyz - residual);
                 let reach = radius + pj.w;
                 let distance2 = dot(d, d);
                 let table = contact_tables[mat * params.num_materials + material[j]];
@@ -345,12 +353,11 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
     let n_here = wall_cells[home_cell + 1u] - wall_cells[home_cell];
     for (var q = 0u; q < n_here; q += 1u) {
         let p = wall_cells[first_here + q];
-        let touch = touching_point(primitives[p], x, radius + bridge_reach);
+        let touch = touching_point(primitives[p], x, residual, radius + bridge_reach);
         if !touch.found {
             continue;
         }
-        let gap = touch.point - x;
-        let cand = WallCandidate(dot(gap, gap), touch.feature, p, touch.point);
+        let cand = WallCandidate(dot(touch.offset, touch.offset), touch.feature, p, x + touch.offset, touch.offset);
         if found == MAX_WALL_CANDIDATES {
             summary.wall_overflow += 1u;
             if !precedes(cand, candidates[found - 1u]) {
@@ -476,9 +483,8 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         if history_of[a] != EMPTY_SLOT {
             history = wall_contacts_old[wall_row + history_of[a]];
         }
-        let delta = cand.point - x;
         let distance = sqrt(cand.distance2);
-        let normal = delta / distance;
+        let normal = cand.offset / distance;
         let gap = distance - radius;
         let surface = wall_velocity(prim, cand.point);
         let contact_velocity = v + cross(omega * radius, normal) - surface;

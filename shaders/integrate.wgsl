@@ -1,5 +1,5 @@
 // Velocity Verlet, the twin of `CpuStepper::half_kick` and `drift` (src/cpu/mod.rs):
-// half kick v += ½ dt (F/m + g), ω += ½ dt T/I with I = 2/5 m r², then drift x += v dt.
+// half kick v += ½ dt (F/m + g), ω += ½ dt T/I with I = 2/5 m r², then drift x += v dt, compensated.
 // A particle whose centre leaves the domain is parked where it left (velocity zeroed, radius
 // negated: "removed"); the host removes and counts it at the next synchronisation, as
 // `SimState::remove_outflow` does every step on the CPU.
@@ -10,6 +10,7 @@
 @group(0) @binding(3) var<storage, read_write> angular_velocity: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read> force: array<vec4<f32>>;
 @group(0) @binding(5) var<storage, read> torque: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read_write> position_residual: array<vec4<f32>>;
 
 // The closing kick (after the contact pass) also adopts the free liquid the pass left in force.w.
 fn half_kick(i: u32, closing: bool) {
@@ -26,6 +27,19 @@ fn half_kick(i: u32, closing: bool) {
                                     select(angular_velocity[i].w, force[i].w, closing));
 }
 
+// x ← x + v dt with the residual carrying what rounding x loses (Knuth's TwoSum; `cpu::drift`). `one`
+// (the sign of dt) keeps the compiler from folding (x + s) - x into s, which would zero the residual.
+fn drift(i: u32) -> vec3<f32> {
+    let one = sign(params.dt);
+    let a = position[i].xyz;
+    let b = velocity[i].xyz * params.dt + position_residual[i].xyz;
+    let sum = a + b;
+    let b_kept = sum - a * one;
+    let a_kept = sum - b_kept * one;
+    position_residual[i] = vec4<f32>((a - a_kept) + (b - b_kept), 0.0);
+    return sum;
+}
+
 @compute @workgroup_size(64)
 fn kick_drift(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) groups: vec3<u32>) {
     let i = thread_index(gid, groups);
@@ -36,7 +50,7 @@ fn kick_drift(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
     if position[i].w <= 0.0 {
         return;
     }
-    let x = position[i].xyz + velocity[i].xyz * params.dt;
+    let x = drift(i);
     let inside = all(x >= params.domain_min) && all(x < params.domain_max);
     if inside {
         position[i] = vec4<f32>(x, position[i].w);

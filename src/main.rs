@@ -158,17 +158,31 @@ fn check(case: &Path) -> Result<()> {
             println!("pair {a}-{wall} (wall): {}", describe(&world.contacts.wall[i * n_wall + j]));
         }
     }
-    // Positions are f32: their resolution where the domain's coordinates are largest, against the
-    // overlap of the smallest spheres resting on each other and on each wall material under their
-    // weight (physics.md, section 8).
-    let farthest = world.params.domain_min.iter().chain(&world.params.domain_max).fold(0.0f32, |m, c| m.max(c.abs()));
-    let resolution = (farthest.next_up() - farthest) as f64;
+    // Centres are f32 plus a residual, and contacts are measured from the centre (physics.md,
+    // section 8): an overlap resolves a unit in the last place of the centre-to-contact distance,
+    // r + r between two of the smallest spheres, r to a wall, wherever in the domain they are.
+    // Against that, the overlap of the smallest spheres resting under their weight.
+    let ulp = |distance: f64| {
+        let d = distance as f32;
+        (d.next_up() - d) as f64
+    };
+    let smallest = world.kinds.iter().map(|k| k.min_radius()).fold(f64::INFINITY, f64::min);
     // A domain far from the origin is simulated about its centre (`world::internal_origin`).
     let o = world.origin;
-    let about =
-        if o == glam::DVec3::ZERO { "the origin".to_string() } else { format!("({}, {}, {}) m", o.x, o.y, o.z) };
+    if o == glam::DVec3::ZERO {
+        println!("origin           the case's (the domain's centre lies within its diagonal of it)");
+    } else {
+        println!(
+            "origin           ({}, {}, {}) m: the domain's centre, rounded to whole metres (it lies farther from the \
+             case's origin than the domain's diagonal)",
+            o.x, o.y, o.z
+        );
+    }
     println!(
-        "positions        f32: resolve {resolution:.3e} m at {farthest} m from {about}, the domain's farthest coordinate"
+        "positions        f32 centres with their rounding carried (compensated drift): overlaps resolve {:.3e} m \
+         between two of the smallest spheres, {:.3e} m against a wall",
+        ulp(2.0 * smallest),
+        ulp(smallest)
     );
     let gravity = glam::Vec3::from(world.params.gravity).length() as f64;
     // The contact duration of the linear model does not depend on the speed; Hertz's does, and
@@ -192,21 +206,22 @@ fn check(case: &Path) -> Result<()> {
             pair.contact_time / t.dt,
             100.0 * pair.max_overlap / r
         );
-        // Each partner of the smallest spheres: (how they meet it, its contact, m*, R*): another
-        // such sphere, then each wall material.
-        let partners = std::iter::once((None, &world.contacts.particle[m * n + m], 0.5 * mass, 0.5 * r)).chain(
-            world
-                .wall_material_names
-                .iter()
-                .enumerate()
-                .map(|(j, wall)| (Some(wall), &world.contacts.wall[m * n_wall + j], mass, r)),
-        );
+        // Each partner of the smallest spheres: (how they meet it, its contact, m*, R*, the
+        // centre-to-contact distance): another such sphere, then each wall material.
+        let partners = std::iter::once((None, &world.contacts.particle[m * n + m], 0.5 * mass, 0.5 * r, 2.0 * r))
+            .chain(
+                world
+                    .wall_material_names
+                    .iter()
+                    .enumerate()
+                    .map(|(j, wall)| (Some(wall), &world.contacts.wall[m * n_wall + j], mass, r, r)),
+            );
         let mut unresolved = Vec::new();
-        for (wall, params, m_eff, r_eff) in partners {
+        for (wall, params, m_eff, r_eff, reach) in partners {
             let on = wall.map_or("on each other".to_string(), |w| format!("on wall material `{w}`"));
             let resting = granflow::physics::contact::overlap_at_force(params, mass * gravity, r_eff);
-            if gravity > 0.0 && resting < resolution {
-                unresolved.push(format!("{resting:.2e} m {on}"));
+            if gravity > 0.0 && resting < ulp(reach) {
+                unresolved.push(format!("{resting:.2e} m {on} (resolved: {:.2e} m)", ulp(reach)));
             }
             let percent = 100.0 * impact(params, m_eff, r_eff).max_overlap / r;
             if percent > 100.0 * granflow::stepper::BLOWUP_OVERLAP as f64 {
@@ -222,10 +237,9 @@ fn check(case: &Path) -> Result<()> {
         }
         if !unresolved.is_empty() {
             warnings.push(format!(
-                "`{}`: the smallest spheres resting under their weight overlap {}, less than the {resolution:.2e} m \
-                 that f32 positions resolve {farthest} m from {about}: resting contact forces there jump in whole \
-                 steps of that resolution (their time averages still carry the weight); a domain nearer the origin \
-                 resolves finer",
+                "`{}`: the smallest spheres resting under their weight overlap {}, less than f32 resolves at their \
+                 size: resting contact forces jump in whole steps of that resolution (their time averages still \
+                 carry the weight); a softer material (lower stiffness or Young's modulus) rests deeper",
                 kind.name,
                 unresolved.join(", ")
             ));

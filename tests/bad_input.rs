@@ -370,14 +370,18 @@ fn check_lists_pairs_and_warns_of_deep_overlaps() {
     );
 }
 
-/// `check` prints the f32 position resolution at the domain's farthest coordinate (0.1 m: 2^-27 m
-/// = 7.45e-9 m) and warns when the smallest spheres resting under their weight overlap less, m g /
-/// k_n for the linear model: at 0.9 of the resolution, not at 1.1.
+/// `check` prints what overlaps resolve (a unit in the last place of the centre-to-contact
+/// distance: 2r between two of the smallest spheres, r against a wall; for r = 5 mm, 2^-30 m
+/// and 2^-31 m) and warns when the smallest spheres resting under their weight overlap less, m g /
+/// k_n for the linear model: at 0.9 of the pair's resolution on each other only (against a wall
+/// that is 1.8 of its resolution), at 0.9 of the wall's on both, at 1.1 of the pair's on neither.
 #[test]
 fn check_warns_where_positions_cannot_resolve_resting_overlaps() {
     let r = 0.5 * DIAMETER;
     let weight = GLASS_DENSITY * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3) * 9.81;
-    let resolution = 0.1f32.next_up() as f64 - 0.1f32 as f64;
+    let ulp = |d: f64| (d as f32).next_up() as f64 - (d as f32) as f64;
+    let (pair, wall) = (ulp(2.0 * r), ulp(r));
+    assert_eq!((pair, wall), (2f64.powi(-30), 2f64.powi(-31)));
     let with_overlap = |overlap: f64| {
         let mut case = base_case();
         for material in ["/materials/glass", "/wall_materials/steel"] {
@@ -385,16 +389,30 @@ fn check_warns_where_positions_cannot_resolve_resting_overlaps() {
         }
         case
     };
-    let stdout = expect_accepted("resting_overlap_unresolved", with_overlap(0.9 * resolution));
-    assert!(stdout.contains("positions        f32: resolve 7.451e-9 m at 0.1 m from the origin"), "{stdout}");
+    let stdout = expect_accepted("resting_overlap_unresolved_pair", with_overlap(0.9 * pair));
     assert!(
         stdout.contains(
-            "warning: `beads`: the smallest spheres resting under their weight overlap 6.71e-9 m on each other, \
-             6.71e-9 m on wall material `steel`, less than the 7.45e-9 m that f32 positions resolve 0.1 m from the origin"
+            "positions        f32 centres with their rounding carried (compensated drift): overlaps resolve \
+             9.313e-10 m between two of the smallest spheres, 4.657e-10 m against a wall"
         ),
         "{stdout}"
     );
-    let stdout = expect_accepted("resting_overlap_resolved", with_overlap(1.1 * resolution));
+    assert!(
+        stdout.contains(
+            "warning: `beads`: the smallest spheres resting under their weight overlap 8.38e-10 m on each other \
+             (resolved: 9.31e-10 m), less than f32 resolves at their size"
+        ),
+        "{stdout}"
+    );
+    let stdout = expect_accepted("resting_overlap_unresolved_both", with_overlap(0.9 * wall));
+    assert!(
+        stdout.contains(
+            "overlap 4.19e-10 m on each other (resolved: 9.31e-10 m), 4.19e-10 m on wall material `steel` \
+             (resolved: 4.66e-10 m), less than"
+        ),
+        "{stdout}"
+    );
+    let stdout = expect_accepted("resting_overlap_resolved", with_overlap(1.1 * pair));
     assert!(!stdout.contains("resting under their weight"), "{stdout}");
 }
 
@@ -1451,7 +1469,7 @@ fn checkpoint_time(s: &Scratch, stderr: &str) -> f64 {
     let bytes = std::fs::read(s.out().join("checkpoint.bin"))
         .unwrap_or_else(|e| panic!("no checkpoint.bin after the blow-up: {e}\n{stderr}"));
     assert!(bytes.len() > 16);
-    assert_eq!(&bytes[..8], b"GFCKPT2\n", "not a granflow checkpoint");
+    assert_eq!(&bytes[..8], b"GFCKPT3\n", "not a granflow checkpoint");
     let header_len = u64::from_le_bytes(bytes[8..16].try_into().unwrap()) as usize;
     let header: Value = serde_json::from_slice(&bytes[16..16 + header_len]).expect("the checkpoint header is JSON");
     header["time"].as_f64().expect("a time in the checkpoint header")
@@ -1471,7 +1489,7 @@ fn resume_refuses_a_checkpoint_of_another_format() {
     let stderr = text(&o.stderr);
     assert!(!o.status.success(), "an old checkpoint was resumed:\n{stderr}");
     assert!(stderr.contains("checkpoint.bin") && stderr.contains("checkpoint format 1"), "{stderr}");
-    assert!(stderr.contains("reads format 2") && stderr.contains("rerun the case"), "{stderr}");
+    assert!(stderr.contains("reads formats 2 and 3") && stderr.contains("rerun the case"), "{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
     assert_eq!(std::fs::read(&checkpoint).unwrap(), bytes, "the refused checkpoint was changed");
 }

@@ -98,7 +98,7 @@ fn inflow_rate_outflow_and_outputs() {
         assert!(out.join(format!("vtk/particles_{f:06}.vtp")).exists());
     }
     assert!(out.join("vtk/wall_00_plate.vtp").exists());
-    assert!(std::fs::read(out.join("checkpoint.bin")).unwrap().starts_with(b"GFCKPT2\n"));
+    assert!(std::fs::read(out.join("checkpoint.bin")).unwrap().starts_with(b"GFCKPT3\n"));
     // A second run into the same directory must not overwrite it silently.
     let (ok, _, stderr) = granflow(&["run", case.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert!(!ok && stderr.contains("already holds a run"), "{stderr}");
@@ -196,6 +196,55 @@ fn unreachable_rate_is_reported() {
     assert!(ok, "{stderr}");
     assert!(stderr.contains("inflows[0] cannot reach its rate"), "{stderr}");
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A checkpoint of format 2 (before the position residuals) still resumes, as format 3 with every
+/// residual zero: both resumes write the same time series and the same last frame, byte for byte.
+#[test]
+fn a_checkpoint_without_position_residuals_resumes() {
+    let dir = scratch("resume_format_2");
+    let case = write_case(&dir, &flow_case(0.2, 0.03));
+    let (old, zeroed) = (dir.join("format_2"), dir.join("zeroed"));
+    let (ok, _, e) = granflow(&["run", case.to_str().unwrap(), "--out", old.to_str().unwrap(), "--until", "0.13"]);
+    assert!(ok, "{e}");
+    copy_dir(&old, &zeroed);
+    let bytes = std::fs::read(old.join("checkpoint.bin")).unwrap();
+    assert!(bytes.starts_with(b"GFCKPT3\n"));
+    let header_len = u64::from_le_bytes(bytes[8..16].try_into().unwrap()) as usize;
+    let header: Value = serde_json::from_slice(&bytes[16..16 + header_len]).unwrap();
+    let n = header["particles"].as_u64().unwrap() as usize;
+    assert!(n > 10, "{n} particles");
+    // The residuals are the second array, after the positions (16 bytes a particle each).
+    let residuals = 16 + header_len + 16 * n..16 + header_len + 32 * n;
+    assert!(bytes[residuals.clone()].iter().any(|&b| b != 0), "the run carried some residual");
+    let mut format_2 = bytes.clone();
+    format_2.drain(residuals.clone());
+    format_2[6] = b'2';
+    std::fs::write(old.join("checkpoint.bin"), format_2).unwrap();
+    let mut zero_residuals = bytes;
+    zero_residuals[residuals].fill(0);
+    std::fs::write(zeroed.join("checkpoint.bin"), zero_residuals).unwrap();
+    for out in [&old, &zeroed] {
+        let (ok, _, e) = granflow(&["run", "--resume", out.to_str().unwrap(), "--until", "0.2", "--backend", "cpu"]);
+        assert!(ok, "{e}");
+    }
+    for file in ["timeseries.csv", "vtk/particles_000004.vtp"] {
+        assert!(std::fs::read(old.join(file)).unwrap() == std::fs::read(zeroed.join(file)).unwrap(), "{file} differs");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), target).unwrap();
+        }
+    }
 }
 
 #[test]
@@ -526,8 +575,8 @@ fn a_case_far_from_the_origin_runs_as_at_the_origin() {
     };
     let (near, near_check) = run("near", &case);
     let (far, far_check) = run("far", &translated(&case, shift));
-    assert!(near_check.contains("m from the origin, the domain's farthest coordinate"), "{near_check}");
-    assert!(far_check.contains("m from (1000, -2000, 500) m, the domain's farthest coordinate"), "{far_check}");
+    assert!(near_check.contains("origin           the case's"), "{near_check}");
+    assert!(far_check.contains("origin           (1000, -2000, 500) m: the domain's centre"), "{far_check}");
     let read = |out: &Path, file: &str| std::fs::read(out.join(file)).unwrap();
     assert!(read(&near, "checkpoint.bin") == read(&far, "checkpoint.bin"), "the states differ");
     assert_eq!(read(&near, "timeseries.csv"), read(&far, "timeseries.csv"));

@@ -185,10 +185,14 @@ fn settling_pack(
 /// squared distances), sorted.
 fn touching_partners(p: &granflow::world::particles::Particles, i: usize) -> Vec<u32> {
     let xi = p.position[i];
+    let centres_apart = |j: usize| {
+        (p.position[j].truncate() - xi.truncate())
+            + (p.position_residual[j].truncate() - p.position_residual[i].truncate())
+    };
     let mut ids: Vec<u32> = (0..p.len())
         .filter(|&j| {
             let reach = xi.w + p.position[j].w;
-            j != i && (p.position[j].truncate() - xi.truncate()).length_squared() < reach * reach
+            j != i && centres_apart(j).length_squared() < reach * reach
         })
         .map(|j| p.id[j])
         .collect();

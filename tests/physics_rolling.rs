@@ -2,7 +2,8 @@
 //! at rest when tan α <= μ_r; rolling without slip at a = 5/7 g (sin α - μ_r cos α) while
 //! tan α <= 3.5 μ - 2.5 μ_r; sliding at a = g (sin α - μ cos α) beyond. On a horizontal plate a
 //! sphere rolling at v0 stops after s = 7 v0² / (10 μ_r g). Each within 1 %. The stopped sphere
-//! then rolls back by the elastic recoil of the EPSD spring, and no further (within 2 %).
+//! then swings back by the elastic recoil of the EPSD spring and its overshoot, and comes to rest
+//! where the spring is unwound (each within 2 %).
 
 mod support;
 
@@ -102,14 +103,19 @@ fn rolling_sphere_stops_at_the_predicted_distance() {
     s.state_mut().particles.angular_velocity[0] = Vec3::new(0.0, v0 / RADIUS, 0.0).extend(0.0);
     let dt = world.timing.dt;
     let mut t = 0.0;
-    let mut farthest = 0.0f32;
+    // The angle turned about y, integrated here: the largest, the smallest since, the last.
+    let (mut angle, mut largest, mut smallest_since) = (0.0f64, f64::MIN, 0.0f64);
     while t < 0.6 {
         step(&mut s, 1);
         t += dt;
-        farthest = farthest.max(s.state().particles.position[0].x);
+        angle += s.state().particles.angular_velocity[0].y as f64 * dt;
+        if angle > largest {
+            (largest, smallest_since) = (angle, angle);
+        }
+        smallest_since = smallest_since.min(angle);
     }
     let p = &s.state().particles;
-    let distance = p.position[0].x as f64;
+    let distance = p.position[0].x as f64 + p.position_residual[0].x as f64;
     let expected = 7.0 * (v0 as f64).powi(2) / (10.0 * ROLLING * G);
     println!(
         "stopped after {distance:.5} m, theory {expected:.5} m ({:+.3} %), final v = {:.2e} m/s",
@@ -119,16 +125,20 @@ fn rolling_sphere_stops_at_the_predicted_distance() {
     assert!(rel(distance, expected) < 0.01);
     assert!(p.velocity[0].x.abs() < 1e-4);
     // Once stopped, the EPSD spring, wound to M_max = μ_r R F_n, gives its angle M_max / k_r back
-    // (k_r = 2.25 k_n μ_r² R²) as a damped oscillation of damping ratio η_r, whose first swing
-    // overshoots by exp(-π η_r / sqrt(1 - η_r²)): the sphere rolls back by R M_max / k_r times
-    // (1 + overshoot), and no further.
+    // (k_r = 2.25 k_n μ_r² R²) as a damped oscillation of damping ratio η_r about the contact
+    // point: the first swing back overshoots by exp(-π η_r / sqrt(1 - η_r²)), and the sphere
+    // comes to rest M_max / k_r back. As distances rolled, R times the angles.
+    let unwound = mass() * G / (2.25 * STIFFNESS * ROLLING);
     let overshoot =
         (-std::f64::consts::PI * DEFAULT_ROLLING_DAMPING / (1.0 - DEFAULT_ROLLING_DAMPING.powi(2)).sqrt()).exp();
-    let recoil = mass() * G / (2.25 * STIFFNESS * ROLLING) * (1.0 + overshoot);
-    let rolled_back = (farthest - p.position[0].x) as f64;
+    let (swing, rest) = ((largest - smallest_since) * RADIUS as f64, (largest - angle) * RADIUS as f64);
     println!(
-        "rolled back {rolled_back:.4e} m after stopping, EPSD recoil {recoil:.4e} m ({:+.2} %)",
-        (rolled_back / recoil - 1.0) * 100.0
+        "after stopping: swung back {swing:.4e} m, theory {:.4e} m ({:+.2} %); at rest {rest:.4e} m back, theory \
+         {unwound:.4e} m ({:+.2} %)",
+        unwound * (1.0 + overshoot),
+        (swing / (unwound * (1.0 + overshoot)) - 1.0) * 100.0,
+        (rest / unwound - 1.0) * 100.0
     );
-    assert!(rel(rolled_back, recoil) < 0.02);
+    assert!(rel(swing, unwound * (1.0 + overshoot)) < 0.02);
+    assert!(rel(rest, unwound) < 0.02);
 }

@@ -83,9 +83,9 @@ fn a_groove_holds_a_sphere_on_both_faces() {
     let world = world(&base_case(linear_material(1e5, 0.5, 0.0, 0.0), [0.0, 0.0, -9.81], walls, 0.02));
     let start = Vec3::new(0.0, 0.0013, RADIUS * std::f32::consts::SQRT_2);
     let mut s = stepper(&world, &[sphere(start, RADIUS, Vec3::ZERO)], 1);
-    step(&mut s, 20_000);
+    // The total averaged over the last 2,000 steps, as for the sphere resting on a mesh below.
+    let total = average_wall_force(&mut s, 18_000, 2_000);
     let weight = s.state().particles.velocity[0].w as f64 * 9.81;
-    let total = s.wall_forces()[0];
     let p = &s.state().particles;
     let faces: Vec<Vec3> =
         p.wall_contacts.iter().filter(|c| c.primitive != u32::MAX).map(|c| Vec3::from(c.force)).collect();
@@ -97,7 +97,18 @@ fn a_groove_holds_a_sphere_on_both_faces() {
         assert!((f.x.abs() - f.z).abs() < 1e-3 * f.length() && f.y.abs() < 1e-3 * f.length(), "{f:?}");
     }
     assert!(faces[0].x * faces[1].x < 0.0, "one contact on each side");
-    assert!(rel(-total.z as f64, weight) < 1e-4 && (total.x.abs() as f64) < 1e-4 * weight);
+    assert!(rel(-total.z, weight) < 1e-4 && total.x.abs() < 1e-4 * weight);
+}
+
+/// The force on the first wall averaged over `average` steps after `settle` steps.
+fn average_wall_force(s: &mut granflow::cpu::CpuStepper, settle: usize, average: usize) -> glam::DVec3 {
+    step(s, settle);
+    let mut force = glam::DVec3::ZERO;
+    for _ in 0..average {
+        step(s, 1);
+        force += s.wall_forces()[0].as_dvec3() / average as f64;
+    }
+    force
 }
 
 #[test]
@@ -118,7 +129,7 @@ fn a_sphere_crossing_mesh_edges_moves_as_on_a_plane() {
         }
         let p = &s.state().particles;
         (
-            p.position[0].truncate(),
+            p.position[0].truncate().as_dvec3() + p.position_residual[0].truncate().as_dvec3(),
             p.velocity[0].truncate(),
             p.angular_velocity[0].truncate(),
             totals.impacts,
@@ -135,8 +146,10 @@ fn a_sphere_crossing_mesh_edges_moves_as_on_a_plane() {
     assert!(triangles.len() >= 10, "crossed {} triangles", triangles.len());
     assert_eq!((impacts_plane, impacts_mesh), (1, 1), "the touch-down is the only impact");
     // A spring lost at a crossing would cost the rolling resistance a step or more each time:
-    // about 1e-4 of the speed over these crossings, and 5e-5 r of the path.
-    assert!((x_mesh - x_plane).length() < 1e-5 * RADIUS, "position");
+    // about 1e-4 of the speed over these crossings, and 5e-5 r of the path. (The mesh's vertices,
+    // 1 cm from the centre, are moved to it with roundings of 1e-9 m that tilt its normal by
+    // 2e-7: 1.2e-5 r of the path, where the plane's normal is exact.)
+    assert!((x_mesh - x_plane).length() < 2e-5 * RADIUS as f64, "position");
     assert!((v_mesh - v_plane).length() < 1e-5 * v_plane.length(), "velocity");
     assert!((w_mesh - w_plane).length() < 1e-5 * w_plane.length(), "spin");
 }
@@ -146,13 +159,14 @@ fn resting_sphere_on_a_mesh_carries_its_weight() {
     let stl = flat_mesh_stl("resting-mesh", -0.05, -0.05, 0.1, 0.0, 10);
     let walls = json!([{"name": "mesh", "material": "w", "shape": {"type": "stl", "file": stl}}]);
     let world = world(&base_case(linear_material(1e5, 0.5, 0.4, 0.05), [0.0, 0.0, -9.81], walls, 0.02));
-    // On a vertex shared by six triangles.
+    // On a vertex shared by six triangles. At rest its overlap still moves by a unit in the last
+    // place of the radius (4.7e-10 m, 0.4 % of m g / k_n) around the static one, so the force on
+    // the mesh cycles by as much about the weight: its average over 2,000 steps carries the weight.
     let mut s = stepper(&world, &[sphere(Vec3::new(0.0, 0.0, RADIUS), RADIUS, Vec3::ZERO)], 1);
-    step(&mut s, 20_000);
+    let force = average_wall_force(&mut s, 18_000, 2_000);
     let weight = s.state().particles.velocity[0].w as f64 * 9.81;
-    let force = s.wall_forces()[0];
-    println!("wall force {force:?}, weight {weight}");
-    assert!(rel(-force.z as f64, weight) < 1e-4);
+    println!("wall force {force:?} (average of 2,000 steps), weight {weight}");
+    assert!(rel(-force.z, weight) < 1e-4 && force.x.abs().max(force.y.abs()) < 1e-6 * weight);
 }
 
 #[test]

@@ -44,6 +44,9 @@ pub struct ContactInputs<'a> {
     /// Each particle's cell in the binning grid (the neighbour list computes them every step).
     pub home_cells: &'a [u32],
     pub position: &'a [Vec4],
+    /// What the f32 centres cannot hold (`Particles::position_residual`): contacts are measured
+    /// between the full centres.
+    pub position_residual: &'a [Vec4],
     pub velocity: &'a [Vec4],
     pub angular_velocity: &'a [Vec4],
     pub material: &'a [u32],
@@ -79,6 +82,7 @@ impl<'a> ContactInputs<'a> {
             neighbours,
             home_cells,
             position: &particles.position,
+            position_residual: &particles.position_residual,
             velocity: &particles.velocity,
             angular_velocity: &particles.angular_velocity,
             material: &particles.material,
@@ -205,33 +209,38 @@ fn bridge_force(
     normal * (capillary - viscous)
 }
 
-/// Velocity of a wall surface at point q.
+/// Velocity of a wall surface at point q (world coordinates; rounded there, as a lever arm).
 fn wall_velocity(prim: &WallPrimitive, q: Vec3A) -> Vec3A {
     Vec3A::from(prim.surface_velocity) + Vec3A::from(prim.angular_velocity).cross(q - Vec3A::from(prim.a))
 }
 
-/// The closest point of a primitive to a sphere centre when it lies within `radius` (the sphere's,
-/// or the reach of a bridge), with the feature.
-fn touching_point(prim: &WallPrimitive, x: Vec3A, radius: f32) -> Option<(Vec3A, u32)> {
-    let a = Vec3A::from(prim.a);
-    let b = Vec3A::from(prim.b);
-    let (q, feature) = match prim.kind {
+/// The closest point of a primitive to a sphere's full centre (f32 centre `x` plus `residual`)
+/// when it lies within `radius` (the sphere's, or the reach of a bridge): its offset from the
+/// centre, and the feature. The geometry is solved with the centre as origin, the points of the
+/// primitive moved there first ((q - x) - residual, exact for a point near x by Sterbenz's
+/// lemma), so an overlap far below the resolution of the coordinates is still measured.
+fn touching_point(prim: &WallPrimitive, x: Vec3A, residual: Vec3A, radius: f32) -> Option<(Vec3A, u32)> {
+    let from_centre = |q: [f32; 3]| (Vec3A::from(q) - x) - residual;
+    let a = from_centre(prim.a);
+    let (offset, feature) = match prim.kind {
         PRIMITIVE_TRIANGLE => {
-            let cp = closest_point_on_triangle(x, a, b, Vec3A::from(prim.c));
+            let cp = closest_point_on_triangle(Vec3A::ZERO, a, from_centre(prim.b), from_centre(prim.c));
             (cp.point, cp.feature)
         }
         PRIMITIVE_PLANE => {
             // One-sided: a centre behind the plane has gone through it.
-            if (x - a).dot(b) <= 0.0 {
+            let normal = Vec3A::from(prim.b);
+            if a.dot(normal) >= 0.0 {
                 return None;
             }
-            (closest_point_on_plane(x, a, b), FEATURE_FACE)
+            (closest_point_on_plane(Vec3A::ZERO, a, normal), FEATURE_FACE)
         }
         _ => {
             let cylinder_radius = prim.c[0];
-            let q = closest_point_on_cylinder(x, a, b, cylinder_radius)?;
+            let b = from_centre(prim.b);
+            let q = closest_point_on_cylinder(Vec3A::ZERO, a, b, cylinder_radius)?;
             let axis = b - a;
-            let radial = x - a - axis * ((x - a).dot(axis) / axis.length_squared());
+            let radial = -a - axis * ((-a).dot(axis) / axis.length_squared());
             let inside_contact = prim.c[1] > 0.5;
             if (radial.length() < cylinder_radius) != inside_contact {
                 return None;
@@ -239,7 +248,7 @@ fn touching_point(prim: &WallPrimitive, x: Vec3A, radius: f32) -> Option<(Vec3A,
             (q, FEATURE_FACE)
         }
     };
-    if q.distance_squared(x) < radius * radius { Some((q, feature)) } else { None }
+    if offset.length_squared() < radius * radius { Some((offset, feature)) } else { None }
 }
 
 /// A wall contact found before de-duplication.
@@ -248,7 +257,10 @@ struct WallCandidate {
     distance2: f32,
     feature: u32,
     primitive: u32,
+    /// The contact point, world coordinates (f32 centre plus `offset`).
     point: Vec3A,
+    /// From the full centre to the contact point.
+    offset: Vec3A,
 }
 
 impl WallCandidate {
@@ -334,7 +346,7 @@ struct WallScratch {
 
 impl Default for WallScratch {
     fn default() -> Self {
-        let none = WallCandidate { distance2: 0.0, feature: 0, primitive: 0, point: Vec3A::ZERO };
+        let none = WallCandidate { distance2: 0.0, feature: 0, primitive: 0, point: Vec3A::ZERO, offset: Vec3A::ZERO };
         WallScratch {
             candidates: [none; MAX_WALL_CANDIDATES],
             old: [WallContactSlot::default(); MAX_WALL_CANDIDATES],
@@ -351,6 +363,7 @@ impl Default for WallScratch {
 #[derive(Clone, Copy)]
 struct Body {
     x: Vec3A,
+    residual: Vec3A,
     v: Vec3A,
     omega: Vec3A,
     radius: f32,
@@ -378,7 +391,7 @@ fn select_wall_contacts(
     new_bridge_shares: &mut f32,
     summary: &mut ContactSummary,
 ) -> usize {
-    let (x, radius) = (body.x, body.radius);
+    let (x, residual, radius) = (body.x, body.residual, body.radius);
     let wall_slots = inp.params.wall_slots as usize;
     let wall_held = old_row.len();
     let WallScratch { candidates, old, accepted, history_of, keep, forms, taken } = w;
@@ -393,8 +406,10 @@ fn select_wall_contacts(
         .fold(0.0f32, f32::max);
     let mut found = 0usize;
     for &p in wall_cell {
-        if let Some((point, feature)) = touching_point(&inp.primitives[p as usize], x, radius + bridge_reach) {
-            let cand = WallCandidate { distance2: point.distance_squared(x), feature, primitive: p, point };
+        if let Some((offset, feature)) = touching_point(&inp.primitives[p as usize], x, residual, radius + bridge_reach)
+        {
+            let point = x + offset;
+            let cand = WallCandidate { distance2: offset.length_squared(), feature, primitive: p, point, offset };
             if found == MAX_WALL_CANDIDATES {
                 summary.wall_overflow += 1;
                 if !cand.precedes(&candidates[found - 1]) {
@@ -508,7 +523,7 @@ fn resolve_wall_contacts(
     liquid: &mut f32,
     summary: &mut ContactSummary,
 ) -> usize {
-    let Body { x, v, omega, radius, mass, material } = *body;
+    let Body { v, omega, radius, mass, material, .. } = *body;
     let dt = inp.params.dt;
     let WallScratch { candidates, old: old_wall, accepted, history_of, keep, forms, .. } = w;
     let mut kept = 0usize;
@@ -520,9 +535,8 @@ fn resolve_wall_contacts(
         let prim = &inp.primitives[cand.primitive as usize];
         let table = inp.wall_params(material, prim);
         let history = if history_of[a] == usize::MAX { WallContactSlot::default() } else { old_wall[history_of[a]] };
-        let delta = cand.point - x;
         let distance = cand.distance2.sqrt();
-        let normal = delta / distance;
+        let normal = cand.offset / distance;
         let gap = distance - radius;
         let surface = wall_velocity(prim, cand.point);
         let contact_velocity = v + (omega * radius).cross(normal) - surface;
@@ -614,6 +628,7 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
     let wall_slots = params.wall_slots as usize;
     let pi = inp.position[i];
     let x = xyz(pi);
+    let residual = xyz(inp.position_residual[i]);
     let radius = pi.w;
     let v = xyz(inp.velocity[i]);
     let mass = inp.velocity[i].w;
@@ -656,7 +671,9 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
     for &j in inp.neighbours.of(i) {
         let j = j as usize;
         let pj = inp.position[j];
-        let d = xyz(pj) - x;
+        // The full centres' difference: the f32 centres' (exact for neighbours, Sterbenz) plus the
+        // residuals'.
+        let d = (xyz(pj) - x) + (xyz(inp.position_residual[j]) - residual);
         let reach = radius + pj.w;
         let distance2 = d.length_squared();
         let touching = distance2 < reach * reach;
@@ -767,7 +784,7 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
     // Wall contacts (`select_wall_contacts`), skipped where no primitive is binned to the cell and
     // no wall contact is held.
     let wall_cell = inp.wall_cells.cell(inp.home_cells[i]);
-    let body = Body { x, v, omega, radius, mass, material };
+    let body = Body { x, residual, v, omega, radius, mass, material };
     let n_accepted = if wall_held > 0 || !wall_cell.is_empty() {
         let old_row = &out.wall_contacts[..wall_held];
         select_wall_contacts(inp, &body, wall_cell, old_row, walls, &mut new_bridge_shares, &mut summary)

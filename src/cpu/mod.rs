@@ -66,6 +66,24 @@ fn half_kick(v: &mut Vec4, w: &mut Vec4, f: &Vec4, t: &Vec4, radius: f32, g: Vec
     *w = (w.truncate() + alpha * (0.5 * dt)).extend(if closing { f.w } else { w.w });
 }
 
+/// The drift x ← x + v dt of one centre `x` (w: the radius, kept), compensated: the `residual`
+/// carries what rounding x loses, so the exact centre is x + residual and a step smaller than
+/// half a unit in x's last place still moves the particle (it had stood still: a sphere at 4 m
+/// at 5 mm/s, 2.5e-8 m a step). Knuth's TwoSum of x and the step plus the residual, exact for
+/// any two f32 (Knuth 1969, TAOCP vol. 2, 4.2.2). `one` is 1.0 that a compiler cannot
+/// see through (the sign of dt): multiplied in, it keeps a shader compiler from folding
+/// (x + s) - x into s, which would make every residual zero (Mesa's NIR does for inexact floats).
+fn drift(x: &mut Vec4, residual: &mut Vec4, v: Vec4, dt: f32) {
+    let one = dt.signum();
+    let a = x.truncate();
+    let b = v.truncate() * dt + residual.truncate();
+    let sum = a + b;
+    let b_kept = sum - a * one;
+    let a_kept = sum - b_kept * one;
+    *residual = ((a - a_kept) + (b - b_kept)).extend(0.0);
+    *x = sum.extend(x.w);
+}
+
 /// The state at t = 0: the fills, nothing inserted yet.
 pub fn initial_state(world: &World) -> SimState {
     SimState {
@@ -135,11 +153,12 @@ impl CpuStepper {
         p.velocity
             .par_iter_mut()
             .zip(p.angular_velocity.par_iter_mut())
-            .zip(p.force.par_iter().zip(p.torque.par_iter()).zip(p.position.par_iter_mut()))
+            .zip(p.force.par_iter().zip(p.torque.par_iter()))
+            .zip(p.position.par_iter_mut().zip(p.position_residual.par_iter_mut()))
             .with_min_len(1024)
-            .map(|((v, w), ((f, t), x))| {
+            .map(|(((v, w), (f, t)), (x, residual))| {
                 half_kick(v, w, f, t, x.w, g, dt, false);
-                *x = (x.truncate() + v.truncate() * dt).extend(x.w);
+                drift(x, residual, *v, dt);
                 inside_domain(world, *x)
             })
             .reduce(|| true, |a, b| a && b)

@@ -43,6 +43,8 @@ pub struct ContactBindings<'a> {
     pub force: &'a wgpu::Buffer,
     pub torque: &'a wgpu::Buffer,
     pub summaries: &'a wgpu::Buffer,
+    /// Bound after the pass's own tables (binding 18).
+    pub position_residual: &'a wgpu::Buffer,
 }
 
 /// What one contact pass wrote (read back for tests and output intervals).
@@ -88,6 +90,7 @@ impl GpuContactPass {
                 &self.contact_tables,
                 &self.primitives,
                 &self.wall_cells,
+                b.position_residual,
             ],
         )
     }
@@ -111,6 +114,7 @@ impl GpuContactPass {
         let (s, w) = (params.contact_slots as usize, params.wall_slots as usize);
         let params_buffer = ctx.uniform("params", &params);
         let position = ctx.storage("position", &particles.position);
+        let position_residual = ctx.storage("position residual", &particles.position_residual);
         let velocity = ctx.storage("velocity", &particles.velocity);
         let angular_velocity = ctx.storage("angular velocity", &particles.angular_velocity);
         let material = ctx.storage("material", &particles.material);
@@ -140,6 +144,7 @@ impl GpuContactPass {
             force: &force,
             torque: &torque,
             summaries: &summaries,
+            position_residual: &position_residual,
         };
         let bind = self.bind(ctx, &bindings);
         let mut encoder = ctx.device.create_command_encoder(&Default::default());

@@ -12,7 +12,7 @@ pub const COMMON_WGSL: &str = include_str!("../../shaders/common.wgsl");
 pub const WORKGROUP_SIZE: u32 = 64;
 
 /// Storage buffers the contact stage binds (wgpu's default allows 8, lavapipe's GL path 16).
-pub const STORAGE_BUFFERS_NEEDED: u32 = 17;
+pub const STORAGE_BUFFERS_NEEDED: u32 = 18;
 
 pub struct GpuContext {
     pub device: wgpu::Device,

@@ -42,6 +42,7 @@ struct DeviceState {
     capacity: u32,
     params: wgpu::Buffer,
     position: wgpu::Buffer,
+    position_residual: wgpu::Buffer,
     velocity: wgpu::Buffer,
     angular_velocity: wgpu::Buffer,
     force: wgpu::Buffer,
@@ -186,6 +187,7 @@ impl GpuStepper {
         let params = ctx.uniform("params", &params);
         let rows = |label: &str, data: &[Vec4]| ctx.storage(label, &padded(data, capacity, Vec4::ZERO));
         let position = rows("position", &p.position);
+        let position_residual = rows("position residual", &p.position_residual);
         let velocity = rows("velocity", &p.velocity);
         let angular_velocity = rows("angular velocity", &p.angular_velocity);
         let force = rows("force", &p.force);
@@ -237,13 +239,15 @@ impl GpuStepper {
                     force: &force,
                     torque: &torque,
                     summaries: &summaries,
+                    position_residual: &position_residual,
                 },
             )
         };
         let contact_binds = [contact_bind(0), contact_bind(1)];
-        let integrate = [&params, &position, &velocity, &angular_velocity, &force, &torque];
-        let kick_drift = ctx.bind(&self.kick_drift, &integrate);
-        let kick = ctx.bind(&self.kick, &integrate);
+        let kick_bindings = [&params, &position, &velocity, &angular_velocity, &force, &torque];
+        let kick = ctx.bind(&self.kick, &kick_bindings);
+        // The drift also carries the residuals.
+        let kick_drift = ctx.bind(&self.kick_drift, &[&kick_bindings[..], &[&position_residual]].concat());
         // The recorder reads the history just written: buffer 1 - k after a step that read k.
         let record_bind = |k: usize| {
             ctx.bind(
@@ -276,6 +280,7 @@ impl GpuStepper {
             let word = |b| (b, &scratch, 1, true);
             [
                 vec4(&position),
+                vec4(&position_residual),
                 vec4(&velocity),
                 vec4(&angular_velocity),
                 vec4(&force),
@@ -306,6 +311,7 @@ impl GpuStepper {
             capacity: capacity as u32,
             params,
             position,
+            position_residual,
             velocity,
             angular_velocity,
             force,
@@ -397,6 +403,7 @@ impl GpuStepper {
             let ctx = &self.ctx;
             let p = &mut self.state.particles;
             p.position = ctx.read(&d.position, n).map_err(read)?;
+            p.position_residual = ctx.read(&d.position_residual, n).map_err(read)?;
             p.velocity = ctx.read(&d.velocity, n).map_err(read)?;
             p.angular_velocity = ctx.read(&d.angular_velocity, n).map_err(read)?;
             p.force = ctx.read(&d.force, n).map_err(read)?;
@@ -525,6 +532,7 @@ impl GpuStepper {
         let n = d.n as usize;
         let queue = &self.ctx.queue;
         write_rows(queue, &d.position, n, &rows.position);
+        write_rows(queue, &d.position_residual, n, &rows.position_residual);
         write_rows(queue, &d.velocity, n, &rows.velocity);
         write_rows(queue, &d.angular_velocity, n, &rows.angular_velocity);
         write_rows(queue, &d.force, n, &rows.force);

@@ -8,13 +8,18 @@ use crate::stepper::{Outflow, Overflow, SimState};
 use crate::world::inflow::InflowProgress;
 use crate::world::particles::Particles;
 use bytemuck::{Pod, cast_slice};
+use glam::Vec4;
 use serde::{Deserialize, Serialize};
 use std::io;
 use std::path::Path;
 
 /// The version digit changes whenever a state struct's layout does (format 2: 32-byte
-/// `ContactSlot`), so an old checkpoint is refused with a clear message, not misread.
-const MAGIC: &[u8; 8] = b"GFCKPT2\n";
+/// `ContactSlot`; format 3: the position residuals after the positions), so an old checkpoint is
+/// refused with a clear message, not misread.
+const MAGIC: &[u8; 8] = b"GFCKPT3\n";
+/// The format before the position residuals, still read: its particles resume with residuals 0,
+/// as every run of that version had them.
+const MAGIC_WITHOUT_RESIDUALS: &[u8; 8] = b"GFCKPT2\n";
 
 #[derive(Serialize, Deserialize)]
 struct Header {
@@ -78,6 +83,7 @@ pub fn write(
     bytes.extend_from_slice(&(json.len() as u64).to_le_bytes());
     bytes.extend_from_slice(&json);
     bytes.extend_from_slice(cast_slice(&p.position));
+    bytes.extend_from_slice(cast_slice(&p.position_residual));
     bytes.extend_from_slice(cast_slice(&p.velocity));
     bytes.extend_from_slice(cast_slice(&p.angular_velocity));
     bytes.extend_from_slice(cast_slice(&p.force));
@@ -109,12 +115,13 @@ pub fn read(path: &Path, contact_slots: usize, wall_slots: usize) -> io::Result<
     if data.len() < 16 || data[..6] != MAGIC[..6] {
         return Err(invalid(path, "not a granflow checkpoint"));
     }
-    if data[..8] != MAGIC[..] {
+    let has_residuals = data[..8] == MAGIC[..];
+    if !has_residuals && data[..8] != MAGIC_WITHOUT_RESIDUALS[..] {
         return Err(invalid(
             path,
             &format!(
-                "checkpoint format {} was written by another granflow version; this one reads format {}: rerun the case from its start",
-                data[6] as char, MAGIC[6] as char
+                "checkpoint format {} was written by another granflow version; this one reads formats {} and {}: rerun the case from its start",
+                data[6] as char, MAGIC_WITHOUT_RESIDUALS[6] as char, MAGIC[6] as char
             ),
         ));
     }
@@ -133,8 +140,11 @@ pub fn read(path: &Path, contact_slots: usize, wall_slots: usize) -> io::Result<
         ));
     }
     let n = header.particles;
+    let position = take(&mut rest, n, path)?;
+    let position_residual = if has_residuals { take(&mut rest, n, path)? } else { vec![Vec4::ZERO; n] };
     let particles = Particles {
-        position: take(&mut rest, n, path)?,
+        position,
+        position_residual,
         velocity: take(&mut rest, n, path)?,
         angular_velocity: take(&mut rest, n, path)?,
         force: take(&mut rest, n, path)?,

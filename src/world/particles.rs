@@ -24,6 +24,10 @@ pub fn liquid_given_to(row: &[ContactSlot], partner: u32) -> f32 {
 pub struct Particles {
     /// xyz: centre [m]; w: radius [m].
     pub position: Vec<Vec4>,
+    /// xyz: what the f32 centre cannot hold of the exact one [m], below half a unit in the last
+    /// place of `position` (compensated drift, `cpu::drift`); w: 0. The contacts see
+    /// `position + position_residual`, so slow drift and small overlaps are not rounded away.
+    pub position_residual: Vec<Vec4>,
     /// xyz: velocity [m/s]; w: mass [kg].
     pub velocity: Vec<Vec4>,
     /// xyz: angular velocity [rad/s]; w: free liquid carried, not in bridges [m^3] (moisture).
@@ -65,6 +69,7 @@ impl Particles {
 
     pub fn push(&mut self, p: NewParticle, id: u32, contact_slots: usize, wall_slots: usize) {
         self.position.push(p.position.extend(p.radius));
+        self.position_residual.push(Vec4::ZERO);
         self.velocity.push(p.velocity.extend(p.mass));
         self.angular_velocity.push(Vec3::ZERO.extend(p.liquid));
         self.force.push(Vec3::ZERO.extend(p.liquid));
@@ -88,6 +93,7 @@ impl Particles {
             v.truncate(write * row);
         }
         retain_rows(&mut self.position, keep, 1);
+        retain_rows(&mut self.position_residual, keep, 1);
         retain_rows(&mut self.velocity, keep, 1);
         retain_rows(&mut self.angular_velocity, keep, 1);
         retain_rows(&mut self.force, keep, 1);
@@ -105,6 +111,7 @@ impl Particles {
     pub fn permute(&mut self, order: &[u32], contact_slots: usize, wall_slots: usize) {
         let mut placed = vec![false; order.len()];
         permute_rows(&mut self.position, order, 1, &mut placed);
+        permute_rows(&mut self.position_residual, order, 1, &mut placed);
         permute_rows(&mut self.velocity, order, 1, &mut placed);
         permute_rows(&mut self.angular_velocity, order, 1, &mut placed);
         permute_rows(&mut self.force, order, 1, &mut placed);

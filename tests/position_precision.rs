@@ -1,0 +1,139 @@
+//! Precision of positions far from the origin (physics.md, section 8). Centres are f32, and
+//! 4 m from the origin f32 resolves 4.8e-7 m: a drift step below half of that was rounded away,
+//! and overlaps came in steps of 2.4e-7 m at 3 m. The drift now carries what rounding loses
+//! (compensated summation) and the contacts are measured from the full centres, so a slow sphere
+//! moves as far as v t says and a resting one sinks to its static overlap m g / k_n, resolved to a
+//! unit in the last place of the centre-to-contact distance (r against a wall, 2r between two
+//! spheres) instead of the coordinate's. On the CPU and on the GPU, which must agree to the bit.
+
+mod support;
+
+use glam::{DVec3, Vec3};
+use granflow::gpu::stepper::GpuStepper;
+use granflow::record::Totals;
+use granflow::stepper::{SimState, Stepper};
+use granflow::world::World;
+use granflow::world::particles::NewParticle;
+use serde_json::{Value, json};
+use std::sync::Arc;
+use support::*;
+
+const RADIUS: f32 = 0.005;
+/// Linear stiffness [N/m] under which a sphere of RADIUS (density 2500) rests 6.0e-8 m deep in
+/// a wall, a quarter of the 2.4e-7 m f32 resolves 3 m from the origin.
+const STIFFNESS: f64 = 2.14e5;
+
+/// A case whose domain, 4 cm wide, reaches from the origin to `far` (4.2 m along x or 3.2 m
+/// along z): its centre is nearer the origin than its diagonal, so it is simulated in the case's
+/// own coordinates (not moved to its centre, `world::internal_origin`), with the far
+/// coordinates' coarse resolution.
+fn far_case(far: [f64; 3], gravity: [f64; 3], walls: Value) -> Value {
+    let mut case = base_case(linear_material(STIFFNESS, 0.3, 0.5, 0.0), gravity, walls, 0.02);
+    case["domain"] = json!({"min": [-0.02, -0.02, -0.02], "max": far});
+    case
+}
+
+fn state(world: &World, particles: &[NewParticle]) -> SimState {
+    let mut state = SimState::default();
+    for (i, p) in particles.iter().enumerate() {
+        state.particles.push(*p, i as u32, world.contact_slots(), world.wall_slots());
+    }
+    state.next_id = particles.len() as u32;
+    state
+}
+
+/// The full centre of particle `i`: f32 centre plus residual, in f64.
+fn centre(s: &SimState, i: usize) -> DVec3 {
+    let p = &s.particles;
+    p.position[i].truncate().as_dvec3() + p.position_residual[i].truncate().as_dvec3()
+}
+
+/// Steps `stepper` `n` times, calling `each` after every step; returns the wall impacts.
+fn run(stepper: &mut dyn Stepper, n: usize, mut each: impl FnMut(&mut dyn Stepper)) -> u64 {
+    let mut totals = Totals::default();
+    for _ in 0..n {
+        stepper.step(&mut totals).expect("no blow-up");
+        each(stepper);
+    }
+    totals.impacts
+}
+
+/// The CPU stepper and, where there is an adapter, the GPU stepper, on the same start.
+fn steppers(world: &Arc<World>, particles: &[NewParticle]) -> Vec<(&'static str, Box<dyn Stepper>)> {
+    let mut all: Vec<(&'static str, Box<dyn Stepper>)> =
+        vec![("cpu", Box::new(granflow::cpu::CpuStepper::new(world.clone(), state(world, particles), 1)))];
+    if let Some(ctx) = gpu_or_skip() {
+        all.push(("gpu", Box::new(GpuStepper::new(ctx, world.clone(), state(world, particles)).unwrap())));
+    }
+    all
+}
+
+/// A free sphere at x = 4 m moving at 5 mm/s, 1.7e-8 m a step where f32 resolves 4.8e-7 m there:
+/// after 5,000 steps it has moved v t (8.7e-5 m) within 1e-6 of it (measured 1.7e-7), where it
+/// used to stand still.
+#[test]
+fn slow_drift_far_from_the_origin_is_not_lost() {
+    let world = world(&far_case([4.2, 0.02, 0.02], [0.0; 3], json!([])));
+    let (x0, v) = (Vec3::new(4.0, 0.0, 0.0), Vec3::new(0.005, 0.0, 0.0));
+    assert!(v.x * world.params.dt < 0.1 * (4.0f32.next_up() - 4.0), "each step is below the resolution");
+    let steps = 5_000;
+    let mut ends = Vec::new();
+    for (name, mut stepper) in steppers(&world, &[sphere(x0, RADIUS, v)]) {
+        run(stepper.as_mut(), steps, |_| {});
+        let s = stepper.state();
+        let moved = centre(s, 0).x - x0.x as f64;
+        let expected = steps as f64 * (v.x * world.params.dt) as f64;
+        println!("{name}: moved {moved:.9e} m, v t = {expected:.9e} m ({:+.2e})", moved / expected - 1.0);
+        assert!(rel(moved, expected) < 1e-6, "{name}: moved {moved:e} m, v t = {expected:e} m");
+        ends.push((s.particles.position.clone(), s.particles.position_residual.clone()));
+    }
+    assert!(ends.windows(2).all(|w| w[0] == w[1]), "the GPU's centre and residual equal the CPU's");
+}
+
+/// A sphere resting on a plane at z = 3 m, and one resting on it: the bottom one rests 2 m g / k
+/// deep in the plane (1.2e-7 m, half the 2.4e-7 m f32 resolves at 3 m), the top one m g / k
+/// (6.0e-8 m) in the bottom one. Averaged over 2,000 steps after settling, each overlap is its
+/// static value within a unit in the last place of its centre-to-contact distance (4.7e-10 m
+/// against the plane, 9.3e-10 m between the spheres: 0.4 % and 1.6 %; measured −0.085 % and
+/// +0.106 %), the plane carries the weight of both within 1e-4, and the bottom sphere's contact
+/// with the plane never breaks (no impact after the first). Before, overlaps came in whole
+/// 2.4e-7 m steps; compensating the drift alone, with contacts still between the f32 centres,
+/// made resting spheres flicker in and out of contact.
+#[test]
+fn spheres_resting_far_from_the_origin_sink_to_their_static_overlaps() {
+    let floor = json!([{"name": "floor", "material": "w",
+                         "shape": {"type": "plane", "point": [0, 0, 3.0], "normal": [0, 0, 1]}}]);
+    let world = world(&far_case([0.02, 0.02, 3.2], [0.0, 0.0, -9.81], floor));
+    let at = |z: f32| sphere(Vec3::new(0.0, 0.0, z), RADIUS, Vec3::ZERO);
+    let spheres = [at(3.0 + RADIUS), at(3.0 + 3.0 * RADIUS)];
+    let weight = spheres[0].mass as f64 * 9.81;
+    let (settle, average) = (2_000, 2_000);
+    let mut ends = Vec::new();
+    for (name, mut stepper) in steppers(&world, &spheres) {
+        let first_impacts = run(stepper.as_mut(), settle, |_| {});
+        let (mut wall, mut pair, mut force) = (0.0, 0.0, 0.0);
+        let later_impacts = run(stepper.as_mut(), average, |s| {
+            force += -s.wall_forces()[0].z as f64 / average as f64;
+            let (bottom, top) = (centre(s.state(), 0), centre(s.state(), 1));
+            wall += (3.0 + RADIUS as f64 - bottom.z) / average as f64;
+            pair += (2.0 * RADIUS as f64 - (top.z - bottom.z)) / average as f64;
+        });
+        let (wall_static, pair_static) = (2.0 * weight / STIFFNESS, weight / STIFFNESS);
+        let ulp = |d: f32| (d.next_up() - d) as f64;
+        println!(
+            "{name}: in the plane {wall:.5e} m (static {wall_static:.5e}, {:+.3} %), between the spheres {pair:.5e} m \
+             (static {pair_static:.5e}, {:+.3} %), plane force {force:.6e} N (weights {:.6e})",
+            100.0 * (wall / wall_static - 1.0),
+            100.0 * (pair / pair_static - 1.0),
+            2.0 * weight
+        );
+        assert!((wall - wall_static).abs() <= ulp(RADIUS), "{name}: in the plane {wall:e} m");
+        assert!((pair - pair_static).abs() <= ulp(2.0 * RADIUS), "{name}: between the spheres {pair:e} m");
+        assert!(rel(force, 2.0 * weight) < 1e-4, "{name}: the plane carries {force} N");
+        // The GPU reports impacts when it next synchronises, so the count is over both windows.
+        assert_eq!(first_impacts + later_impacts, 1, "{name}: wall impacts (the touch-down only)");
+        let s = stepper.state();
+        ends.push((s.particles.position.clone(), s.particles.position_residual.clone()));
+    }
+    assert!(ends.windows(2).all(|w| w[0] == w[1]), "the GPU's centres and residuals equal the CPU's");
+}
