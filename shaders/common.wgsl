@@ -36,6 +36,10 @@ struct SimParams {
     contact_slots: u32,
     wall_slots: u32,
     step: u32,
+    listing_reach: f32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 struct ContactParams {

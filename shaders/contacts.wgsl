@@ -1,7 +1,8 @@
 // The contact pass of one particle, twin of `particle_contacts` in src/cpu/contacts.rs: gather every
-// particle-particle contact from the 27 neighbouring cells (9 runs of 3 consecutive cells) and every
-// wall contact, and write this particle's force, torque, contact history and summary. Each pair is
-// computed from both sides with antisymmetric inputs, so no float atomics are needed.
+// particle-particle contact from the 27 neighbouring cells (9 runs of 3 consecutive cells, the
+// neighbours within reach listed first) and every wall contact, and write this particle's force,
+// torque, contact history and summary. Each pair is computed from both sides with antisymmetric
+// inputs, so no float atomics are needed.
 // Needs contact_laws.wgsl, capillary.wgsl, wall_geometry.wgsl and grid_cells.wgsl.
 
 @group(0) @binding(0) var<uniform> params: SimParams;
@@ -28,6 +29,15 @@
 @group(0) @binding(18) var<storage, read> position_residual: array<vec4<f32>>;
 
 const MAX_WALL_CANDIDATES: u32 = 16u;
+
+// Neighbours listed at a time for the contact laws. The neighbour scan only measures distances
+// and lists the neighbours within reach; the laws then run over the list. A vector of lanes runs
+// a loop's body while any lane is still in it (llvmpipe executes the whole body on every pass, a
+// GPU's warp the longest lane's path), so the laws take as many passes as the most listed
+// neighbours of a lane (touching ones, ~6 in a bed), not its most candidates (~60): on lavapipe
+// 389 steps of a settling bed of 3,700 beads took 6.5 s instead of 14.8-16.2 s (validation.md).
+// loop_budget.rs counts the passes with this size (`LISTED_NEIGHBOURS` there; tests/layout_mirror.rs).
+const LISTED_NEIGHBOURS: u32 = 64u;
 
 struct ContactResult {
     force: vec3<f32>,
@@ -235,102 +245,139 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
     let dims = vec3<i32>(params.grid_dims);
     let x_lo = max(home.x - 1, 0);
     let x_hi = min(home.x + 1, dims.x - 1);
-    for (var z = max(home.z - 1, 0); z <= min(home.z + 1, dims.z - 1); z += 1) {
-        for (var y = max(home.y - 1, 0); y <= min(home.y + 1, dims.y - 1); y += 1) {
-            let first = linear_index(vec3<i32>(x_lo, y, z));
-            let last = linear_index(vec3<i32>(x_hi, y, z));
-            for (var k = cell_offsets[first]; k < cell_offsets[last + 1u]; k += 1u) {
-                let j = cell_items[k];
-                if j == i {
-                    continue;
+    let y_lo = max(home.y - 1, 0);
+    let z_lo = max(home.z - 1, 0);
+    let rows_y = u32(min(home.y + 1, dims.y - 1) - y_lo + 1);
+    let rows = rows_y * u32(min(home.z + 1, dims.z - 1) - z_lo + 1);
+    // The neighbour cells are scanned in runs of 3 consecutive cells (x), rows (y) inside layers
+    // (z); the scan stops when `listed` is full and resumes after the contacts of what it listed.
+    var next_row = 0u;
+    var k = 0u;
+    var k_end = 0u;
+    var listed: array<u32, LISTED_NEIGHBOURS>;
+    loop {
+        // The next neighbours that touch or that a bridge may hold, in the scan's order: the
+        // contact laws below run once per listed neighbour, not per candidate (see
+        // LISTED_NEIGHBOURS).
+        var n_listed = 0u;
+        loop {
+            if k == k_end {
+                if next_row == rows {
+                    break;
                 }
-                let pj = position[j];
-                if pj.w <= 0.0 {
-                    continue;
-                }
-                let d = (pj.xyz - x) + (position_residual[j].xyz - residual);
-                let reach = radius + pj.w;
-                let distance2 = dot(d, d);
-                let table = contact_tables[mat * params.num_materials + material[j]];
-                let touching = distance2 < reach * reach;
-                if (!touching && table.bridge_law == BRIDGE_NONE) || distance2 == 0.0 {
-                    continue;
-                }
-                let partner = id[j];
-                var history = ContactSlot(vec3<f32>(0.0), EMPTY_SLOT, vec3<f32>(0.0), 0.0);
-                var has_history = false;
-                var found_at = 0u;
-                for (var s = 0u; s < old_count; s += 1u) {
-                    if contacts_old[row + s].partner == partner {
-                        history = contacts_old[row + s];
-                        has_history = true;
-                        found_at = s;
-                        break;
-                    }
-                }
-                if !touching && !has_history {
-                    continue;
-                }
-                let distance = sqrt(distance2);
-                let normal = d / distance;
-                let gap = distance - reach;
-                // Both shares: this side's and the partner's (none in the step the bridge forms).
-                var bridge_volume = 0.0;
-                if has_history && table.bridge_law != BRIDGE_NONE {
-                    bridge_volume = history.liquid_given + partner_liquid_given(j, id[i]);
-                }
-                if !touching && gap >= rupture_distance(bridge_volume, table.contact_angle) {
-                    continue;
-                }
-                let mass_j = velocity[j].w;
-                let omega_j = angular_velocity[j].xyz;
-                let m_eff = mass * mass_j / (mass + mass_j);
-                let r_eff = radius * pj.w / (radius + pj.w);
-                let contact_velocity = (v - velocity[j].xyz) + cross(omega * radius + omega_j * pj.w, normal);
-                var r = ContactResult();
-                if touching {
-                    let overlap = -gap;
-                    let lever_i = 0.4 * mass * radius * radius + mass * radius * radius;
-                    let lever_j = 0.4 * mass_j * pj.w * pj.w + mass_j * pj.w * pj.w;
-                    let rolling_inertia = lever_i * lever_j / (lever_i + lever_j);
-                    r = resolve_contact(table, normal, overlap, contact_velocity, omega - omega_j, radius, m_eff,
-                                        r_eff, rolling_inertia, history.tangential_spring, history.rolling_torque,
-                                        dt, 0.5);
-                    summary.particle_damping += r.damping_work;
-                    summary.particle_sliding += r.sliding_work;
-                    summary.elastic_energy += r.elastic_energy;
-                    let ratio = overlap / min(radius, pj.w);
-                    if ratio > summary.max_overlap_ratio {
-                        summary.max_overlap_ratio = ratio;
-                        summary.max_overlap_partner = partner;
-                    }
-                }
-                force += r.force;
-                let bridge = bridge_force(table, bridge_volume, gap, radius, pj.w, r_eff, normal,
-                                          dot(contact_velocity, normal), dt, 0.5);
-                summary.particle_damping += bridge.damping_work;
-                force += bridge.force;
-                torque += r.torque;
-                if used < slots {
-                    // A new contact of a wet pair forms a bridge; its share is scaled below and
-                    // stored negated until then.
-                    let forms = !has_history && table.bridge_law != BRIDGE_NONE;
-                    var share = 0.0;
-                    var given = history.liquid_given;
-                    if forms {
-                        share = bridge_share(radius, pj.w);
-                        given = -share;
-                    }
-                    new_bridge_shares += share;
-                    contacts_new[row + used] = ContactSlot(r.tangential_spring, partner, r.rolling_torque, given);
-                    if has_history {
-                        carried[found_at / 32u] |= 1u << (found_at % 32u);
-                    }
-                    used += 1u;
-                } else {
-                    summary.contact_overflow += 1u;
+                let y = y_lo + i32(next_row % rows_y);
+                let z = z_lo + i32(next_row / rows_y);
+                k = cell_offsets[linear_index(vec3<i32>(x_lo, y, z))];
+                k_end = cell_offsets[linear_index(vec3<i32>(x_hi, y, z)) + 1u];
+                next_row += 1u;
+                continue;
+            }
+            if n_listed == LISTED_NEIGHBOURS {
+                break;
+            }
+            let j = cell_items[k];
+            k += 1u;
+            let pj = position[j];
+            if j == i || pj.w <= 0.0 {
+                continue;
+            }
+            // From the f32 centres: `listing_reach` covers what the residuals can add, and
+            // leaving out their loads made the bed's pass 15 % faster on lavapipe.
+            let d = pj.xyz - x;
+            let listing = radius + pj.w + params.listing_reach;
+            if dot(d, d) < listing * listing {
+                listed[n_listed] = j;
+                n_listed += 1u;
+            }
+        }
+        for (var c = 0u; c < n_listed; c += 1u) {
+            let j = listed[c];
+            let pj = position[j];
+            let d = (pj.xyz - x) + (position_residual[j].xyz - residual);
+            let reach = radius + pj.w;
+            let distance2 = dot(d, d);
+            let table = contact_tables[mat * params.num_materials + material[j]];
+            let touching = distance2 < reach * reach;
+            if (!touching && table.bridge_law == BRIDGE_NONE) || distance2 == 0.0 {
+                continue;
+            }
+            let partner = id[j];
+            var history = ContactSlot(vec3<f32>(0.0), EMPTY_SLOT, vec3<f32>(0.0), 0.0);
+            var has_history = false;
+            var found_at = 0u;
+            for (var s = 0u; s < old_count; s += 1u) {
+                if contacts_old[row + s].partner == partner {
+                    history = contacts_old[row + s];
+                    has_history = true;
+                    found_at = s;
+                    break;
                 }
             }
+            if !touching && !has_history {
+                continue;
+            }
+            let distance = sqrt(distance2);
+            let normal = d / distance;
+            let gap = distance - reach;
+            // Both shares: this side's and the partner's (none in the step the bridge forms).
+            var bridge_volume = 0.0;
+            if has_history && table.bridge_law != BRIDGE_NONE {
+                bridge_volume = history.liquid_given + partner_liquid_given(j, id[i]);
+            }
+            if !touching && gap >= rupture_distance(bridge_volume, table.contact_angle) {
+                continue;
+            }
+            let mass_j = velocity[j].w;
+            let omega_j = angular_velocity[j].xyz;
+            let m_eff = mass * mass_j / (mass + mass_j);
+            let r_eff = radius * pj.w / (radius + pj.w);
+            let contact_velocity = (v - velocity[j].xyz) + cross(omega * radius + omega_j * pj.w, normal);
+            var r = ContactResult();
+            if touching {
+                let overlap = -gap;
+                let lever_i = 0.4 * mass * radius * radius + mass * radius * radius;
+                let lever_j = 0.4 * mass_j * pj.w * pj.w + mass_j * pj.w * pj.w;
+                let rolling_inertia = lever_i * lever_j / (lever_i + lever_j);
+                r = resolve_contact(table, normal, overlap, contact_velocity, omega - omega_j, radius, m_eff,
+                                    r_eff, rolling_inertia, history.tangential_spring, history.rolling_torque,
+                                    dt, 0.5);
+                summary.particle_damping += r.damping_work;
+                summary.particle_sliding += r.sliding_work;
+                summary.elastic_energy += r.elastic_energy;
+                let ratio = overlap / min(radius, pj.w);
+                if ratio > summary.max_overlap_ratio {
+                    summary.max_overlap_ratio = ratio;
+                    summary.max_overlap_partner = partner;
+                }
+            }
+            force += r.force;
+            let bridge = bridge_force(table, bridge_volume, gap, radius, pj.w, r_eff, normal,
+                                      dot(contact_velocity, normal), dt, 0.5);
+            summary.particle_damping += bridge.damping_work;
+            force += bridge.force;
+            torque += r.torque;
+            if used < slots {
+                // A new contact of a wet pair forms a bridge; its share is scaled below and
+                // stored negated until then.
+                let forms = !has_history && table.bridge_law != BRIDGE_NONE;
+                var share = 0.0;
+                var given = history.liquid_given;
+                if forms {
+                    share = bridge_share(radius, pj.w);
+                    given = -share;
+                }
+                new_bridge_shares += share;
+                contacts_new[row + used] = ContactSlot(r.tangential_spring, partner, r.rolling_torque, given);
+                if has_history {
+                    carried[found_at / 32u] |= 1u << (found_at % 32u);
+                }
+                used += 1u;
+            } else {
+                summary.contact_overflow += 1u;
+            }
+        }
+        if n_listed < LISTED_NEIGHBOURS {
+            break;
         }
     }
 

@@ -51,6 +51,14 @@ pub struct SimParams {
     /// GPU: steps since the device state was uploaded, this one included (numbers the impact
     /// log's events); unused on the CPU.
     pub step: u32,
+    /// GPU: how far beyond contact the contact pass's scan lists a neighbour for the contact laws
+    /// (contacts.wgsl, `LISTED_NEIGHBOURS`), measuring from the f32 centres: the longest liquid
+    /// bridge, `World::bridge_reach`, and a slack for the residuals it leaves out
+    /// (`world::listing_reach`). The CPU's neighbour list covers the bridge and the skin.
+    pub listing_reach: f32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
 }
 
 /// Constants of the contact law for one pair of materials (particle-particle, or particle and

@@ -10,7 +10,7 @@
 //!
 //! Each test runs the same case on both steppers through the public API, as `granflow run` does
 //! (steps, and the state read at output intervals), and prints the measured differences. Runs on
-//! lavapipe in CI (GRANFLOW_REQUIRE_GPU=1); all four take about 4 minutes on 2 cores.
+//! lavapipe in CI (GRANFLOW_REQUIRE_GPU=1); all four take about 5 minutes on 2 cores.
 
 mod support;
 

@@ -29,7 +29,9 @@ use granflow::cpu::contacts::{ContactInputs, ContactOutputs, ContactScratch, par
 use granflow::gpu::binning::{BinningTotals, GpuBinning, RANK_MAX, SORT_MAX, TOTAL_LEN};
 use granflow::gpu::contact_pass::{ContactPassOutput, GpuContactPass};
 use granflow::gpu::context::GpuContext;
-use granflow::gpu::loop_budget::{self, LLVMPIPE_LOOP_PASSES, LoopBudget, adapter_loop_budget, contact_pass_bound};
+use granflow::gpu::loop_budget::{
+    self, LISTED_NEIGHBOURS, LLVMPIPE_LOOP_PASSES, LoopBudget, adapter_loop_budget, contact_pass_bound,
+};
 use granflow::grid::neighbours::NeighbourList;
 use granflow::grid::{self, CellLists, GridSpec};
 use granflow::layout::*;
@@ -258,8 +260,9 @@ fn compare(world: &World, cpu: &Outputs, gpu: &ContactPassOutput) -> Result<Agre
 
 /// The loop passes llvmpipe takes for the batch of contact-pass lanes `lanes` (contacts.wgsl
 /// loop by loop: a loop of n iterations n + 1 passes, a skipped one 1, a vector pass counted while
-/// any lane is in the loop). Exact for the row lengths, the neighbour loops, the history search,
-/// the wall candidates and their sorting; the de-duplication and wall history loops after them
+/// any lane is in the loop). Exact for the row lengths, the neighbour scan round by round, the
+/// contact laws of the listed neighbours with their history search, the wall candidates and their
+/// sorting; the de-duplication and wall history loops after them
 /// are taken at their bound (under 1,000 passes).
 fn modelled_passes(world: &World, p: &Particles, cells: &CellLists, lanes: std::ops::Range<usize>) -> u64 {
     let s = world.contact_slots();
@@ -269,62 +272,96 @@ fn modelled_passes(world: &World, p: &Particles, cells: &CellLists, lanes: std::
     let old_wall = |i: usize| occupied(&p.wall_contacts[i * ws..(i + 1) * ws], |c| c.primitive).len();
     let max_over = |f: &dyn Fn(usize) -> usize| lanes.iter().map(|&i| f(i)).max().unwrap_or(0) as u64;
     let mut passes = max_over(&|i| old(i).len()) + 1 + max_over(&old_wall) + 1;
-    // Neighbour loops: per lane the runs of 3 cells in (z, y) loop order.
+    // Neighbour scan: per lane the runs of 3 cells in (z, y) order, listed round by round.
     let g = &world.grid;
     let dims = g.dims.map(|d| d as i32);
-    let runs: Vec<Vec<Vec<(u32, u32)>>> = lanes
+    let runs: Vec<Vec<(u32, u32)>> = lanes
         .iter()
         .map(|&i| {
             let h = g.cell_coords(p.position[i].truncate());
             let (x_lo, x_hi) = ((h[0] - 1).max(0), (h[0] + 1).min(dims[0] - 1));
-            ((h[2] - 1).max(0)..=(h[2] + 1).min(dims[2] - 1))
-                .map(|z| {
-                    ((h[1] - 1).max(0)..=(h[1] + 1).min(dims[1] - 1))
-                        .map(|y| {
-                            let first = g.linear_index([x_lo, y, z]) as usize;
-                            let last = g.linear_index([x_hi, y, z]) as usize;
-                            (cells.offsets[first], cells.offsets[last + 1])
-                        })
-                        .collect()
-                })
-                .collect()
+            let mut runs = Vec::new();
+            for z in (h[2] - 1).max(0)..=(h[2] + 1).min(dims[2] - 1) {
+                for y in (h[1] - 1).max(0)..=(h[1] + 1).min(dims[1] - 1) {
+                    let first = g.linear_index([x_lo, y, z]) as usize;
+                    let last = g.linear_index([x_hi, y, z]) as usize;
+                    runs.push((cells.offsets[first], cells.offsets[last + 1]));
+                }
+            }
+            runs
         })
         .collect();
-    let touching = |i: usize, j: usize| {
+    let reach2 = |i: usize, j: usize, beyond: f32| {
         let (pi, pj) = (p.position[i], p.position[j]);
-        let d2 = (pj.truncate() - pi.truncate()).length_squared();
-        let reach = pi.w + pj.w;
-        j != i && pj.w > 0.0 && d2 < reach * reach && d2 != 0.0
+        let reach = pi.w + pj.w + beyond;
+        ((pj.truncate() - pi.truncate()).length_squared(), reach * reach)
+    };
+    let touching = |i: usize, j: usize| {
+        let (d2, r2) = reach2(i, j, 0.0);
+        j != i && p.position[j].w > 0.0 && d2 < r2 && d2 != 0.0
+    };
+    let listed = |i: usize, j: usize| {
+        let (d2, r2) = reach2(i, j, world.params.listing_reach);
+        j != i && p.position[j].w > 0.0 && d2 < r2
     };
     let search = |i: usize, j: usize| {
         let row = old(i);
         row.iter().position(|c| c.partner == p.id[j]).map_or(row.len() + 1, |k| k + 1) as u64
     };
-    let nz = runs.iter().map(|r| r.len()).max().unwrap_or(0);
-    passes += nz as u64 + 1;
-    for tz in 0..nz {
-        let ny = runs.iter().filter(|r| r.len() > tz).map(|r| r[tz].len()).max().unwrap_or(0);
-        passes += ny as u64 + 1;
-        for ty in 0..ny {
-            let active: Vec<(usize, (u32, u32))> = lanes
+    // Scan state per lane, as contacts.wgsl keeps it: next run, cursor and end of the current run.
+    let capacity = LISTED_NEIGHBOURS as usize;
+    let mut state: Vec<(usize, u32, u32)> = vec![(0, 0, 0); lanes.len()];
+    let mut done = vec![false; lanes.len()];
+    while done.iter().any(|d| !d) {
+        passes += 1;
+        let mut scan_passes = 0u64;
+        let mut lists: Vec<Vec<usize>> = vec![Vec::new(); lanes.len()];
+        for (lane, &i) in lanes.iter().enumerate() {
+            if done[lane] {
+                continue;
+            }
+            let (next_run, k, k_end) = &mut state[lane];
+            let mut steps = 0u64;
+            loop {
+                steps += 1;
+                if *k == *k_end {
+                    if *next_run == runs[lane].len() {
+                        break;
+                    }
+                    (*k, *k_end) = runs[lane][*next_run];
+                    *next_run += 1;
+                    continue;
+                }
+                if lists[lane].len() == capacity {
+                    break;
+                }
+                let j = cells.items[*k as usize] as usize;
+                *k += 1;
+                if listed(i, j) {
+                    lists[lane].push(j);
+                }
+            }
+            scan_passes = scan_passes.max(steps);
+        }
+        passes += scan_passes;
+        // The contact laws over the lists: per pass the longest history search of the lanes
+        // (1 when none searches), and the partner's-share loop (dry: skipped, 1 pass).
+        let longest = lists.iter().map(Vec::len).max().unwrap_or(0);
+        passes += longest as u64 + 1;
+        for c in 0..longest {
+            let cost = lanes
                 .iter()
-                .zip(&runs)
-                .filter(|(_, r)| r.len() > tz && r[tz].len() > ty)
-                .map(|(&i, r)| (i, r[tz][ty]))
-                .collect();
-            let k_max = active.iter().map(|(_, (a, b))| b - a).max().unwrap_or(0);
-            passes += k_max as u64 + 1;
-            for tk in 0..k_max {
-                let cost = active
-                    .iter()
-                    .filter(|(_, (a, b))| a + tk < *b)
-                    .map(|&(i, (a, _))| (i, cells.items[(a + tk) as usize] as usize))
-                    .filter(|&(i, j)| touching(i, j))
-                    .map(|(i, j)| search(i, j))
-                    .max()
-                    .unwrap_or(1);
-                // The partner's-share loop of a bridge formed last step: dry, skipped (1 pass).
-                passes += cost + 1;
+                .zip(&lists)
+                .filter_map(|(&i, list)| list.get(c).map(|&j| (i, j)))
+                .filter(|&(i, j)| touching(i, j))
+                .map(|(i, j)| search(i, j))
+                .max()
+                .unwrap_or(1);
+            passes += cost + 1;
+        }
+        for (lane, list) in lists.iter().enumerate() {
+            if !done[lane] && list.len() < capacity {
+                done[lane] = true;
             }
         }
     }
@@ -434,12 +471,12 @@ fn pack_world(ratio: f64, slots: Option<u32>) -> Arc<World> {
 
 /// The worst pack for the contact pass: 8 large particles (one batch of lanes, indices 0..8),
 /// each at the centre of its own block of 3 × 3 × 3 cells, in a shell of small particles touching
-/// it as densely as a greedy placement on the sphere allows, every cell packed with small
-/// particles (jittered FCC at 1 % overlap), and history rows as full as a valid state allows:
+/// it as densely as a greedy placement on the sphere allows, with `fill` every cell packed with
+/// small particles (jittered FCC at 1 % overlap), and history rows as full as a valid state allows:
 /// the large particles' rows hold `min(slots, touching bound)` entries, the first ones partners
 /// that no longer touch and then half of the current partners (found last), so every search
 /// walks most of the row; small particles' rows hold their current partners in random order.
-fn worst_pack(world: &World, seed: u64, valid_rows: bool) -> Particles {
+fn worst_pack(world: &World, seed: u64, valid_rows: bool, fill: bool) -> Particles {
     let r = world.min_radius;
     let big = world.max_radius;
     let c = world.grid.cell_size;
@@ -489,7 +526,7 @@ fn worst_pack(world: &World, seed: u64, valid_rows: bool) -> Particles {
     let cells_per_side = ((hi - lo) / a).ceil() as i32;
     let basis = [Vec3::ZERO, Vec3::new(0.5, 0.5, 0.0), Vec3::new(0.5, 0.0, 0.5), Vec3::new(0.0, 0.5, 0.5)];
     let mut in_cell = vec![0u32; world.grid.num_cells()];
-    for i in 0..=cells_per_side {
+    for i in (0..=cells_per_side).filter(|_| fill) {
         for j in 0..=cells_per_side {
             for k in 0..=cells_per_side {
                 for b in basis {
@@ -572,17 +609,42 @@ fn largest_accepted_ratio(budget: &LoopBudget) -> f64 {
     best
 }
 
+/// Whether the history rows of `world`'s filled worst pack fit one storage binding of
+/// `max_binding` bytes: at most 4 small particles per FCC cell of the fill, the 8 large ones and
+/// their shells (each at most the touching bound).
+fn pack_fits(world: &World, max_binding: u64) -> bool {
+    let fcc_cells =
+        (6.0 * world.grid.cell_size / (2.0 * world.min_radius * 0.99 * std::f32::consts::SQRT_2)).ceil() + 1.0;
+    let touching = loop_budget::max_touching(world.max_radius as f64, world.min_radius as f64);
+    let particles = 4 * (fcc_cells as u64).pow(3) + 8 * (touching + 1);
+    particles * world.contact_slots() as u64 * std::mem::size_of::<ContactSlot>() as u64 <= max_binding
+}
+
+/// The largest size ratio up to `ratio` (in steps of 0.05) whose filled worst pack fits one
+/// storage binding of the adapter.
+fn largest_runnable_ratio(ctx: &GpuContext, ratio: f64) -> f64 {
+    let max_binding = ctx.device.limits().max_storage_buffer_binding_size;
+    let mut r = ratio;
+    while !pack_fits(&pack_world(r, None), max_binding) {
+        r -= 0.05;
+    }
+    r
+}
+
 #[test]
 fn contact_pass_on_the_worst_pack_the_check_accepts_matches_the_cpu() {
     let Some(ctx) = gpu_or_skip() else { return };
     let (budget, llvmpipe) = budget_of(&ctx);
-    let ratio = largest_accepted_ratio(&budget);
+    let accepted = largest_accepted_ratio(&budget);
+    assert!(loop_budget::check(LLVMPIPE, &pack_world(accepted + 0.05, None)).is_err(), "the next ratio is refused");
+    // Past some ratio the pack's history rows outgrow one storage binding before its loops
+    // outgrow the budget: the pack runs at the largest ratio that fits.
+    let ratio = largest_runnable_ratio(&ctx, accepted);
     let world = pack_world(ratio, None);
     if llvmpipe {
         loop_budget::check(&ctx.info.name, &world).expect("the worst accepted case is accepted");
     }
-    assert!(loop_budget::check(LLVMPIPE, &pack_world(ratio + 0.05, None)).is_err(), "the next ratio is refused");
-    let p = worst_pack(&world, 1, true);
+    let p = worst_pack(&world, 1, true, true);
     let cells = bin(&world, &p);
     let bound = contact_pass_bound(&world, budget.lanes);
     let (worst, lane) = worst_batch(&world, &p, &cells, budget.lanes as usize);
@@ -600,9 +662,10 @@ fn contact_pass_on_the_worst_pack_the_check_accepts_matches_the_cpu() {
     let gpu = gpu_pass(&ctx, &world, &p, &cells);
     let agreement = compare(&world, &cpu, &gpu);
     println!(
-        "size ratio {ratio:.2} (largest the check accepts), {} slots, {} particles, up to {most_in_cell} in one cell; \
+        "size ratio {ratio:.2} (the check accepts up to {accepted:.2}, bound {} passes), {} slots, {} particles, up to {most_in_cell} in one cell; \
          large particles touch {big_contacts:?} (bound {}), history rows {:?}; bound {} passes, worst batch (lanes {lane}..) \
          modelled at {worst} passes of {}; {agreement:?}",
+        contact_pass_bound(&pack_world(accepted, None), budget.lanes).total(),
         world.contact_slots(),
         p.len(),
         bound.touching,
@@ -613,14 +676,15 @@ fn contact_pass_on_the_worst_pack_the_check_accepts_matches_the_cpu() {
     let agreement = agreement.unwrap();
     assert_eq!(lane, 0, "the batch of the 8 large particles is the worst");
     assert!(worst <= bound.total(), "the bound holds: {worst} > {}", bound.total());
-    assert!(worst > budget.passes * 2 / 5, "a worst case that loads the budget: {worst}");
+    assert!(worst > bound.total() / 2, "a worst case near the bound: {worst} of {}", bound.total());
     assert!(agreement.particle_contacts > 6 * p.len(), "a dense pack");
 }
 
 /// Beyond the budget the comparison fails (so the test above could), and the model of the passes
-/// is right: the same pack with more slots and rows filled with stale partners (longer history
-/// searches than a valid state has), just under the budget, agrees with the CPU; pushed 15 % past
-/// it, it differs on llvmpipe.
+/// is right: the large particles and their shells (the fill left out, so that long rows fit one
+/// binding) with more slots and rows filled with stale partners (longer history searches than a
+/// valid state has), just under the budget, agree with the CPU; pushed 15 % past it, they differ
+/// on llvmpipe.
 #[test]
 fn past_the_budget_llvmpipe_differs_from_the_cpu_and_the_check_refuses() {
     let Some(ctx) = gpu_or_skip() else { return };
@@ -639,9 +703,10 @@ fn past_the_budget_llvmpipe_differs_from_the_cpu_and_the_check_refuses() {
         return;
     }
     // Slots giving a worst batch just under the budget, and 15 % over it.
+    let ratio = largest_runnable_ratio(&ctx, ratio);
     let worst_for = |slots: u32| {
         let world = pack_world(ratio, Some(slots));
-        let p = worst_pack(&world, 2, false);
+        let p = worst_pack(&world, 2, false, false);
         let cells = bin(&world, &p);
         (worst_batch(&world, &p, &cells, budget.lanes as usize).0, world, p, cells)
     };

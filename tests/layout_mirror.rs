@@ -55,7 +55,11 @@ fn wgsl_structs_mirror_the_rust_layouts() {
             num_primitives,
             contact_slots,
             wall_slots,
-            step
+            step,
+            listing_reach,
+            _pad0,
+            _pad1,
+            _pad2
         ]
     );
     check_mirror!(
@@ -128,6 +132,23 @@ fn wgsl_constants_match() {
         m.global_expressions[c.init],
         naga::Expression::Literal(naga::Literal::F32(v)) if v == granflow::stepper::BLOWUP_OVERLAP
     ));
+}
+
+/// The contact pass's array sizes, which the loop-budget check counts passes with.
+#[test]
+fn contact_pass_constants_match_the_loop_budget() {
+    use granflow::gpu::loop_budget::{LISTED_NEIGHBOURS, WALL_CANDIDATES};
+    let source = granflow::gpu::context::with_common(&granflow::gpu::shaders::contacts());
+    let m = naga::front::wgsl::parse_str(&source).expect("contacts.wgsl parses");
+    let value = |name: &str| {
+        let (_, c) = m.constants.iter().find(|(_, c)| c.name.as_deref() == Some(name)).expect(name);
+        match m.global_expressions[c.init] {
+            naga::Expression::Literal(naga::Literal::U32(v)) => v as u64,
+            ref e => panic!("{name}: {e:?}"),
+        }
+    };
+    assert_eq!(value("LISTED_NEIGHBOURS"), LISTED_NEIGHBOURS);
+    assert_eq!(value("MAX_WALL_CANDIDATES"), WALL_CANDIDATES);
 }
 
 #[test]

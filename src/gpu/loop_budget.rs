@@ -25,7 +25,10 @@ use crate::world::World;
 pub const LLVMPIPE_LOOP_PASSES: u64 = 65_535;
 
 /// Wall candidates one particle keeps (`MAX_WALL_CANDIDATES` in contacts.wgsl).
-const WALL_CANDIDATES: u64 = 16;
+pub const WALL_CANDIDATES: u64 = 16;
+
+/// Neighbours the contact pass lists a round (`LISTED_NEIGHBOURS` in contacts.wgsl).
+pub const LISTED_NEIGHBOURS: u64 = 64;
 
 /// A software adapter's limit on loop passes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -91,14 +94,21 @@ fn centres_in_box(a: f64, b: f64, rho: f64) -> u64 {
 }
 
 /// The most particles of radius `r` that can touch one of radius `big` when overlaps stay within
-/// `BLOWUP_OVERLAP` of the smaller radius: their centres lie within `big + r` and at least
-/// `(2 - BLOWUP_OVERLAP) r` apart, so projected onto the sphere of radius `big + r` they are at
-/// least `2 rho'` apart, rho'² = ((1 - overlap / 2) r)² - (overlap r / 2)², and the caps of angular
-/// radius asin(rho' / (big + r)) they subtend are disjoint: N ≤ 2 / (1 - cos θ).
+/// `BLOWUP_OVERLAP` of the smaller radius (`max_near` with no reach).
 pub fn max_touching(big: f64, r: f64) -> u64 {
+    max_near(big, r, 0.0)
+}
+
+/// The most particles of radius `r` whose centres lie within `reach` beyond contact with one of
+/// radius `big`, for a reach well below r: the centres lie in the shell from
+/// `big + r - overlap r` to `big + r + reach` (width w = overlap r + reach) and at least
+/// `s = (2 - overlap) r` apart, so seen from the large centre two of them are at least
+/// 2 asin(rho' / (big + r + reach)) apart, rho'² = (s / 2)² - (w / 2)², and the caps of that
+/// angular radius they subtend are disjoint: N ≤ 2 / (1 - cos θ).
+pub fn max_near(big: f64, r: f64, reach: f64) -> u64 {
     let overlap = BLOWUP_OVERLAP as f64;
-    let rho = ((1.0 - overlap / 2.0) * r).powi(2) - (overlap * r / 2.0).powi(2);
-    let sin = rho.sqrt() / (big + r);
+    let rho = ((1.0 - overlap / 2.0) * r).powi(2) - ((overlap * r + reach) / 2.0).powi(2);
+    let sin = rho.sqrt() / (big + r + reach);
     let cos = (1.0 - sin * sin).sqrt();
     (2.0 / (1.0 - cos)).floor() as u64
 }
@@ -143,40 +153,52 @@ pub fn contact_pass_bound(world: &World, lanes: u64) -> LoopBound {
     let row = max_per_row(world);
     // Liquid bridges hold partners beyond contact, up to `bridge_reach`.
     let wet = world.bridge_reach > 0.0;
-    let touching = max_interacting(world.max_radius as f64, world.min_radius as f64, world.bridge_reach as f64);
+    // The scan lists the neighbours within `listing_reach` beyond contact: dry, a rounding's
+    // slack; wet, the longest bridge.
+    let (big, small, listing) = (world.max_radius as f64, world.min_radius as f64, world.params.listing_reach as f64);
+    let touching = if wet { max_interacting(big, small, listing) } else { max_near(big, small, listing) };
     // A history row holds the last step's contacts: at most `slots`, at most `touching`.
     let history = slots.min(touching);
     let candidates = 9 * row;
     let walls = max_wall_candidates(world);
     let w = WALL_CANDIDATES;
+    // The neighbour scan lists up to `LISTED_NEIGHBOURS` a round, so a lane takes up to
+    // `rounds` rounds; a pass counts while any lane is in the loop, and lanes in different
+    // rounds add their scans up, at most `lanes` of them.
+    let listed = LISTED_NEIGHBOURS;
+    let rounds = touching / listed + 1;
+    let scans = rounds.min(lanes);
+    let laws = rounds + (rounds * listed).min(lanes * touching);
     let terms = vec![
         LoopTerm { what: format!("length of the history row (up to {history} slots)"), passes: history + 1 },
         LoopTerm { what: "length of the wall history row".into(), passes: wall_slots + 1 },
-        LoopTerm { what: "the 3 x 3 rows of neighbour cells".into(), passes: 4 + 3 * 4 },
         LoopTerm {
-            what: format!("neighbour candidates (9 rows of 3 cells, up to {row} particles each)"),
-            passes: 9 * (row + 1),
+            what: format!("rounds of listing neighbours (up to {touching} listed, {listed} a round)"),
+            passes: rounds + 1,
         },
-        LoopTerm { what: "history search entered once per candidate".into(), passes: candidates },
         LoopTerm {
             what: format!(
-                "history search: up to {} touching contacts in the batch ({lanes} lanes x {touching}) x {history} slots",
-                (lanes * touching).min(candidates)
+                "neighbour scan (9 rows of 3 cells, up to {row} particles each; {scans} rounds apart in the batch)"
             ),
-            passes: (lanes * touching).min(candidates) * history,
+            passes: scans * (candidates + 9) + rounds,
+        },
+        LoopTerm { what: format!("contact laws of the listed neighbours (up to {touching} a lane)"), passes: laws },
+        LoopTerm {
+            what: format!("history search: {laws} listed neighbours x {} slots", history + 1),
+            passes: laws * (history + 1),
         },
         // A particle reads a partner's share only for bridges its own history row holds.
         LoopTerm {
             what: if wet {
                 format!(
-                    "partner's share of each held bridge: entered once per candidate, up to {} in the batch x {} slots",
-                    (lanes * history).min(candidates),
+                    "partner's share of each held bridge: entered once per listed neighbour, up to {} in the batch x {} slots",
+                    laws.min(lanes * history),
                     history
                 )
             } else {
-                "partner's share of each held bridge (dry: entered once per candidate)".into()
+                "partner's share of each held bridge (dry: entered once per listed neighbour)".into()
             },
-            passes: candidates + if wet { (lanes * history).min(candidates) * (history + 1) } else { 0 },
+            passes: laws + if wet { laws.min(lanes * history) * history } else { 0 },
         },
         LoopTerm {
             what: "liquid bookkeeping: bridge reach, shares of new bridges, liquid of ruptured ones".into(),
