@@ -110,17 +110,23 @@ fn wgsl_structs_mirror_the_rust_layouts() {
     check_mirror!(m, ImpactEvent, [velocity, particle_id, point, primitive, normal, mass, step, _pad]);
 }
 
+/// The value of the WGSL `const name: u32` in `module`.
+fn u32_constant(module: &naga::Module, name: &str) -> u32 {
+    let (_, c) = module
+        .constants
+        .iter()
+        .find(|(_, c)| c.name.as_deref() == Some(name))
+        .unwrap_or_else(|| panic!("const {name}"));
+    match module.global_expressions[c.init] {
+        naga::Expression::Literal(naga::Literal::U32(v)) => v,
+        ref e => panic!("{name}: {e:?}"),
+    }
+}
+
 #[test]
 fn wgsl_constants_match() {
     let m = module();
-    let value = |name: &str| -> u32 {
-        let (_, c) =
-            m.constants.iter().find(|(_, c)| c.name.as_deref() == Some(name)).unwrap_or_else(|| panic!("const {name}"));
-        match m.global_expressions[c.init] {
-            naga::Expression::Literal(naga::Literal::U32(v)) => v,
-            ref e => panic!("{name}: {e:?}"),
-        }
-    };
+    let value = |name: &str| u32_constant(&m, name);
     assert_eq!(value("EMPTY_SLOT"), EMPTY_SLOT);
     assert_eq!(value("MODEL_HERTZ"), MODEL_HERTZ);
     assert_eq!(value("PRIMITIVE_CYLINDER"), PRIMITIVE_CYLINDER);
@@ -140,13 +146,7 @@ fn contact_pass_constants_match_the_loop_budget() {
     use granflow::gpu::loop_budget::{LISTED_NEIGHBOURS, WALL_CANDIDATES};
     let source = granflow::gpu::context::with_common(&granflow::gpu::shaders::contacts());
     let m = naga::front::wgsl::parse_str(&source).expect("contacts.wgsl parses");
-    let value = |name: &str| {
-        let (_, c) = m.constants.iter().find(|(_, c)| c.name.as_deref() == Some(name)).expect(name);
-        match m.global_expressions[c.init] {
-            naga::Expression::Literal(naga::Literal::U32(v)) => v as u64,
-            ref e => panic!("{name}: {e:?}"),
-        }
-    };
+    let value = |name: &str| u32_constant(&m, name) as u64;
     assert_eq!(value("LISTED_NEIGHBOURS"), LISTED_NEIGHBOURS);
     assert_eq!(value("MAX_WALL_CANDIDATES"), WALL_CANDIDATES);
 }

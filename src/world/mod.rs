@@ -531,9 +531,6 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
     })
 }
 
-/// Where the simulation puts its origin, in case coordinates: 0, unless the domain's centre is
-/// farther from the origin than the domain's diagonal (CAD plant coordinates, say), then that
-/// centre rounded to whole metres. Positions are f32 and resolve 2^-24 of their magnitude.
 /// `SimParams::listing_reach`: the longest liquid bridge with 0.1 % to spare, plus what the
 /// centres' residuals can move a pair closer than their f32 centres say (the GPU's scan leaves
 /// the residuals out): each residual is at most half a unit in the last place of a coordinate,
@@ -544,6 +541,9 @@ fn listing_reach(bridge_reach: f64, max_radius: f64, largest_coordinate: f64) ->
     (bridge_reach * (1.0 + 1e-3) + (largest_coordinate + 2.0 * max_radius) * 2f64.powi(-19)) as f32
 }
 
+/// Where the simulation puts its origin, in case coordinates: 0, unless the domain's centre is
+/// farther from the origin than the domain's diagonal (CAD plant coordinates, say), then that
+/// centre rounded to whole metres. Positions are f32 and resolve 2^-24 of their magnitude.
 pub fn internal_origin(domain: &crate::case::Domain) -> DVec3 {
     let (min, max) = (DVec3::from(domain.min), DVec3::from(domain.max));
     let centre = 0.5 * (min + max);
