@@ -20,7 +20,8 @@ impl GridSpec {
     pub fn covering(min: Vec3, max: Vec3, min_cell_size: f32) -> GridSpec {
         let extent = max - min;
         let dims = [0, 1, 2].map(|k| ((extent[k] / min_cell_size).floor() as u32).max(1));
-        // Stretch the cells so the grid ends exactly at max: fewer, larger cells are still valid.
+        // Stretch the cells until a whole number of them spans the axis that needs the most
+        // stretching (fewer, larger cells are still valid); the other axes round up past max.
         let cell_size = (0..3).map(|k| extent[k] / dims[k] as f32).fold(min_cell_size, f32::max);
         let dims = [0, 1, 2].map(|k| ((extent[k] / cell_size).ceil() as u32).max(1));
         GridSpec { origin: min, cell_size, dims }
