@@ -3,6 +3,7 @@
 
 use crate::cpu::{CpuStepper, initial_state};
 use crate::gpu::stepper::GpuStepper;
+use crate::layout::EMPTY_SLOT;
 use crate::output::atomic::write_atomic;
 use crate::output::checkpoint::{self, Progress};
 use crate::output::csv::TimeSeriesCsv;
@@ -56,6 +57,10 @@ struct RunRecord {
     case_file: String,
     backend: Backend,
     version: String,
+    /// The particle materials in index order, as the checkpoint's particles refer to them (empty
+    /// in the records of earlier versions).
+    #[serde(default)]
+    materials: Vec<String>,
 }
 
 const RUN_RECORD: &str = "run.json";
@@ -310,19 +315,83 @@ pub fn run_case(case_path: &Path, out_dir: &Path, opts: &RunOptions) -> Result<R
         remove_vtk_outputs(&out_dir.join("vtk"))?;
         crate::output::atomic::remove_stale_temp_files(out_dir)?;
     }
+    let created = !out_dir.exists();
     std::fs::create_dir_all(out_dir.join("vtk"))
         .with_context(|| format!("--out {}: cannot create the output directory there", out_dir.display()))?;
-    let text = std::fs::read(case_path)?;
-    write_atomic(&out_dir.join(CASE_COPY), &text)?;
-    let case_dir = std::fs::canonicalize(case_path.parent().unwrap_or(Path::new(".")).join("."))?;
-    let record = RunRecord {
-        case_dir,
-        case_file: case_path.display().to_string(),
-        backend: opts.backend,
-        version: env!("CARGO_PKG_VERSION").into(),
-    };
-    write_atomic(&out_dir.join(RUN_RECORD), &serde_json::to_vec_pretty(&record)?)?;
-    drive(world, stepper, Progress::default(), out_dir, opts, Vec::new())
+    let started = (|| {
+        let text = std::fs::read(case_path)?;
+        write_atomic(&out_dir.join(CASE_COPY), &text)?;
+        let case_dir = std::fs::canonicalize(case_path.parent().unwrap_or(Path::new(".")).join("."))?;
+        let record = RunRecord {
+            case_dir,
+            case_file: case_path.display().to_string(),
+            backend: opts.backend,
+            version: env!("CARGO_PKG_VERSION").into(),
+            materials: world.material_names.clone(),
+        };
+        write_atomic(&out_dir.join(RUN_RECORD), &serde_json::to_vec_pretty(&record)?)?;
+        drive(world, stepper, Progress::default(), out_dir, opts, Vec::new())
+    })();
+    if started.is_err() && !out_dir.join(CHECKPOINT).exists() {
+        // Failed before its first checkpoint: nothing to resume, so leave no half-written run.
+        remove_unstarted_run(out_dir, created);
+    }
+    started
+}
+
+/// Removes what a run that failed before its first checkpoint wrote in `out_dir`, and the
+/// directory itself if the run `created` it and nothing else is in it.
+fn remove_unstarted_run(out_dir: &Path, created: bool) {
+    for file in [CASE_COPY, "timeseries.csv", "log.txt", "particles.pvd", RUN_RECORD] {
+        let _ = std::fs::remove_file(out_dir.join(file));
+    }
+    let _ = remove_vtk_outputs(&out_dir.join("vtk"));
+    let _ = crate::output::atomic::remove_stale_temp_files(out_dir);
+    if created {
+        // Only empty directories go: remove_dir refuses any other.
+        let _ = std::fs::remove_dir(out_dir.join("vtk"));
+        let _ = std::fs::remove_dir(out_dir);
+    }
+}
+
+/// Refuses a checkpoint whose particles, wall contacts or inflows do not fit the case it is
+/// resumed with: the run's copy of the case may be edited (a stiffness, the time step), but its
+/// materials, walls and inflows are what the saved state refers to by index.
+fn check_resumable(world: &World, state: &SimState, record: &RunRecord, copy: &Path) -> Result<()> {
+    let advice = format!(
+        "restore them in {} (only values such as stiffness, friction or the time step may change), or run the \
+         edited case again into a new directory",
+        copy.display()
+    );
+    if !record.materials.is_empty() && record.materials != world.material_names {
+        bail!(
+            "cannot resume: the run's particles are of the materials [{}], its case now defines [{}]; {advice}",
+            record.materials.join(", "),
+            world.material_names.join(", ")
+        );
+    }
+    if let Some(m) = state.particles.material.iter().find(|&&m| m as usize >= world.material_names.len()) {
+        bail!(
+            "cannot resume: the checkpoint's particles use material {} of {} the case now defines; {advice}",
+            m + 1,
+            world.material_names.len()
+        );
+    }
+    let primitives = world.walls.primitives.len() as u32;
+    if state.particles.wall_contacts.iter().any(|s| s.primitive != EMPTY_SLOT && s.primitive >= primitives) {
+        bail!(
+            "cannot resume: the checkpoint holds contacts with wall elements the case no longer has ({primitives} \
+             now); {advice}"
+        );
+    }
+    if state.inflow.len() != world.inflows.len() {
+        bail!(
+            "cannot resume: the checkpoint was written with {} inflows, the case now has {}; {advice}",
+            state.inflow.len(),
+            world.inflows.len()
+        );
+    }
+    Ok(())
 }
 
 /// Continues the run in `out_dir` from its last checkpoint.
@@ -343,6 +412,7 @@ pub fn resume(out_dir: &Path, opts: &RunOptions) -> Result<RunSummary> {
     let world = crate::world::build(case, &record.case_dir, &file)?;
     let (state, progress) = checkpoint::read(&out_dir.join(CHECKPOINT), world.contact_slots(), world.wall_slots())
         .with_context(|| format!("cannot resume {} (start the case again with --overwrite)", out_dir.display()))?;
+    check_resumable(&world, &state, &record, &copy)?;
     if let Some(until) = opts.until.filter(|&until| until < state.time - 0.5 * world.timing.dt) {
         bail!(
             "{} is at t = {:.6} s (its last checkpoint), later than --until {until} s: a run cannot go back; give a \

@@ -1618,3 +1618,219 @@ fn numerics_fields_are_checked() {
         "give the wall impacts the GPU may log between outputs",
     );
 }
+
+/// Every number of a wall or fill is held in f32 by the simulation: values beyond it, a normal
+/// that vanishes when normalised and an axis whose ends coincide in f32 are refused by field, as
+/// are names too long for a file name and a normal distribution's mean outside its clipping.
+#[test]
+fn wall_and_fill_numbers_beyond_single_precision_are_refused() {
+    let beyond = |test: &str, pointer: &str, value: Value, field: &str| {
+        let (problem, fix) = ("has a component beyond single precision", "give three finite numbers, in SI units");
+        expect_rejected(test, with(base_case(), pointer, value), field, problem, fix);
+    };
+    beyond(
+        "fill_velocity",
+        "/particle_sets/0/fill/velocity",
+        json!([1e39, 0.0, 0.0]),
+        "field `particle_sets[0].fill.velocity`",
+    );
+    beyond("plane_point", "/walls/0/shape/point", json!([1e39, 0.0, 0.0]), "field `walls[0].shape.point`");
+    beyond("plane_normal", "/walls/0/shape/normal", json!([0.0, 0.0, 1e200]), "field `walls[0].shape.normal`");
+    beyond(
+        "plane_surface_velocity",
+        "/walls/0/shape/surface_velocity",
+        json!([1e39, 0.0, 0.0]),
+        "field `walls[0].shape.surface_velocity`",
+    );
+    expect_rejected(
+        "plane_normal_vanishing",
+        with(base_case(), "/walls/0/shape/normal", json!([0.0, 0.0, 1e-200])),
+        "field `walls[0].shape.normal`",
+        "is the zero vector",
+        "give the direction the plane faces",
+    );
+    let cylinder = |axis_start: [f64; 3], axis_end: [f64; 3], speed: Value| {
+        let mut shape = json!({ "type": "cylinder", "axis_start": axis_start, "axis_end": axis_end, "radius": 0.01 });
+        if let Value::Object(speed) = speed {
+            shape.as_object_mut().unwrap().extend(speed);
+        }
+        with(base_case(), "/walls/0/shape", shape)
+    };
+    let (start, end) = ([0.05, 0.0, 0.01], [0.05, 0.1, 0.01]);
+    for (test, speed, field) in [
+        ("cylinder_rpm", json!({ "rpm": 1e39 }), "field `walls[0].shape.rpm`"),
+        ("cylinder_surface_speed", json!({ "surface_speed": -1e39 }), "field `walls[0].shape.surface_speed`"),
+    ] {
+        expect_rejected(test, cylinder(start, end, speed), field, "1e39 is beyond single precision", "check its unit");
+    }
+    expect_rejected(
+        "cylinder_axis_start",
+        cylinder([0.05, -1e39, 0.01], end, Value::Null),
+        "field `walls[0].shape.axis_start`",
+        "has a component beyond single precision",
+        "give three finite numbers",
+    );
+    // 1e-12 m apart: distinct in f64, one point in f32.
+    expect_rejected(
+        "cylinder_axis_collapsing_in_f32",
+        cylinder([0.05, 0.05, 0.01], [0.05, 0.05 + 1e-12, 0.01], Value::Null),
+        "field `walls[0].shape.axis_end`",
+        "equals axis_start (in single precision",
+        "give the two end points of the cylinder axis",
+    );
+    expect_rejected(
+        "wall_name_too_long",
+        with(base_case(), "/walls/0/name", json!("w".repeat(101))),
+        "field `walls[0].name`",
+        "is 101 characters long",
+        "give a name of at most 100 characters",
+    );
+    expect_accepted("wall_name_of_100_characters", with(base_case(), "/walls/0/name", json!("w".repeat(100))));
+    expect_rejected(
+        "normal_mean_outside_its_clipping",
+        with(
+            base_case(),
+            "/particle_sets/0/size",
+            json!({ "type": "normal", "mean": 0.05, "std_dev": 0.001, "min": 0.006, "max": 0.01 }),
+        ),
+        "field `particle_sets[0].size.mean`",
+        "0.05 m is outside [min, max] = [0.006, 0.01] m",
+        "give the mean of the clipped normal between min and max",
+    );
+}
+
+/// A resume refuses a case copy whose particle materials, walls or inflows no longer match the
+/// checkpoint (its particles and contacts refer to them by index), and changes nothing; a value
+/// edited in place (a friction) resumes.
+#[test]
+fn resume_refuses_a_case_whose_materials_or_inflows_changed() {
+    let s = Scratch::new("resume_refuses_a_case_whose_materials_or_inflows_changed");
+    let case_path = s.case(&with(base_case(), "/time/end_time", json!(0.004)));
+    let out = s.out();
+    let (case_arg, out_arg) = (case_path.to_str().unwrap(), out.to_str().unwrap());
+    let o = granflow(&["run", case_arg, "--out", out_arg, "--backend", "cpu", "--threads", "1", "--until", "0.002"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let copy = out.join("case.json");
+    let saved: Value = serde_json::from_slice(&std::fs::read(&copy).unwrap()).unwrap();
+    let checkpoint = std::fs::read(out.join("checkpoint.bin")).unwrap();
+    let resume_with = |case: &Value| {
+        std::fs::write(&copy, serde_json::to_vec_pretty(case).unwrap()).unwrap();
+        let o = granflow(&["run", "--resume", out_arg, "--backend", "cpu", "--threads", "1"]);
+        (o.status.code(), text(&o.stderr))
+    };
+    // A material that sorts first would shift every particle's material index.
+    let glass = saved["materials"]["glass"].clone();
+    let (code, stderr) = resume_with(&with(saved.clone(), "/materials/amber", glass));
+    assert_eq!(code, Some(1), "{stderr}");
+    assert_message(
+        &stderr,
+        "cannot resume",
+        "the run's particles are of the materials [glass], its case now defines [amber, glass]",
+        "only values such as stiffness, friction or the time step may change",
+    );
+    let inflow = json!([{ "particle_set": "beads", "region": { "type": "box", "min": [0.03, 0.03, 0.08],
+        "max": [0.07, 0.07, 0.095] }, "count_rate": 1000.0, "stop": 0.004 }]);
+    let (code, stderr) = resume_with(&with(saved.clone(), "/inflows", inflow));
+    assert_eq!(code, Some(1), "{stderr}");
+    assert!(stderr.contains("the checkpoint was written with 0 inflows, the case now has 1"), "{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(
+        std::fs::read(out.join("checkpoint.bin")).unwrap(),
+        checkpoint,
+        "a refused resume changed the checkpoint"
+    );
+    let (code, stderr) = resume_with(&with(saved, "/materials/glass/friction", json!(0.5)));
+    assert_eq!(code, Some(0), "{stderr}");
+}
+
+/// A run that fails before its first checkpoint (here: a wall mesh file that cannot be written,
+/// because a directory of that name stands in its place) leaves no half-written run behind: the
+/// files it wrote are removed, the user's own stay.
+#[test]
+fn a_run_failing_before_its_first_checkpoint_leaves_no_run() {
+    let s = Scratch::new("a_run_failing_before_its_first_checkpoint_leaves_no_run");
+    let case_path = s.case(&base_case());
+    let out = s.out();
+    let (case_arg, out_arg) = (case_path.to_str().unwrap(), out.to_str().unwrap());
+    let o = granflow(&["run", case_arg, "--out", out_arg, "--backend", "cpu", "--threads", "1"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let blocker = out.join("vtk").join("wall_00_floor.vtp");
+    std::fs::remove_file(&blocker).unwrap();
+    std::fs::create_dir(&blocker).unwrap();
+    std::fs::write(out.join("notes.txt"), "the user's own notes").unwrap();
+    let o = granflow(&["run", case_arg, "--out", out_arg, "--backend", "cpu", "--threads", "1", "--overwrite"]);
+    let stderr = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("wall_00_floor.vtp"), "{stderr}");
+    for file in ["case.json", "run.json", "timeseries.csv", "log.txt", "particles.pvd", "checkpoint.bin"] {
+        assert!(!out.join(file).exists(), "{file} was left behind by a run that never started:\n{stderr}");
+    }
+    let frames = std::fs::read_dir(out.join("vtk")).unwrap().count();
+    assert_eq!(frames, 1, "only the blocking directory should be left in vtk/");
+    assert_eq!(std::fs::read_to_string(out.join("notes.txt")).unwrap(), "the user's own notes");
+}
+
+/// ASCII STL as exporters write it loads as the plain file does (the same primitives and
+/// wall-cell entries in `check`): after a UTF-8 byte-order mark, after blank lines, in upper case,
+/// with a `solid` name longer than the 4,096 bytes the format test once looked at; and the case
+/// file itself may start with a byte-order mark. They used to be "truncated" (the mark) or "a
+/// text file without a single `facet`".
+#[test]
+fn ascii_stl_and_case_as_editors_write_them_load() {
+    let plain = String::from_utf8(ascii_stl("solid plate", &square(0.01, 0.09, 0.01))).unwrap();
+    let grid_line = |stdout: &str| {
+        stdout.lines().find(|l| l.starts_with("wall primitives")).map(String::from).expect("a wall primitives line")
+    };
+    let s = Scratch::new("ascii_stl_plain");
+    s.write("chute.stl", plain.as_bytes());
+    let expected = grid_line(&accepted_in(&s, &with_stl_wall(base_case(), "chute.stl", 1.0)));
+    assert!(expected.starts_with("wall primitives  3 "), "{expected}");
+    for (name, text) in [
+        ("ascii_stl_after_a_byte_order_mark", format!("\u{feff}{plain}")),
+        ("ascii_stl_after_blank_lines", format!("\n  \r\n{plain}")),
+        ("ascii_stl_in_upper_case", plain.to_uppercase()),
+        ("ascii_stl_with_a_long_name", plain.replacen("solid plate", &format!("solid {}", "p".repeat(5000)), 1)),
+    ] {
+        let s = Scratch::new(name);
+        s.write("chute.stl", text.as_bytes());
+        let stdout = accepted_in(&s, &with_stl_wall(base_case(), "chute.stl", 1.0));
+        assert_eq!(grid_line(&stdout), expected, "{name}");
+    }
+    let s = Scratch::new("case_after_a_byte_order_mark");
+    let case_path = s.write("case.json", format!("\u{feff}{}", base_case()).as_bytes());
+    let o = granflow(&["check", case_path.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+}
+
+/// Parse errors that used to name no field or the wrong cause: an array longer than its field
+/// ("trailing characters", as a syntax error), a material defined twice (serde kept the second
+/// silently) and a case file in Latin-1.
+#[test]
+fn long_arrays_repeated_names_and_other_encodings_are_named() {
+    expect_rejected(
+        "point_of_four_numbers",
+        with(base_case(), "/domain/min", json!([0.0, 0.0, 0.0, 0.0])),
+        "field `domain.min`",
+        "has more elements than it allows",
+        "three for a point or vector",
+    );
+    let glass = serde_json::to_string(&base_case()["materials"]["glass"]).unwrap();
+    let twice = base_case().to_string().replacen("\"glass\":", &format!("\"glass\":{glass},\"glass\":"), 1);
+    let s = Scratch::new("material_defined_twice");
+    s.write("case.json", twice.as_bytes());
+    let out = s.out();
+    let o = granflow(&["check", s.dir.join("case.json").to_str().unwrap()]);
+    let stderr = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert_message(&stderr, "field `materials`", "`glass` is defined twice", "give each entry its own name");
+    assert!(!out.exists());
+    let s = Scratch::new("case_in_latin_1");
+    let mut latin = base_case().to_string().replacen("bad input base", "b\u{e9}ton", 1).into_bytes();
+    let e_acute = latin.iter().position(|&b| b == 0xC3).unwrap();
+    latin.splice(e_acute..e_acute + 2, [0xE9]);
+    let path = s.write("case.json", &latin);
+    let o = granflow(&["check", path.to_str().unwrap()]);
+    let stderr = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert_message(&stderr, "case.json", "is not UTF-8 text", "save the case file as UTF-8");
+}

@@ -41,9 +41,10 @@ pub struct Case {
     pub domain: Domain,
     pub time: Time,
     /// Particle materials by name.
+    #[serde(deserialize_with = "named_once")]
     pub materials: BTreeMap<String, Material>,
     /// Wall materials by name.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "named_once")]
     pub wall_materials: BTreeMap<String, Material>,
     /// Explicit values for material pairs (particle-particle or particle-wall), overriding mixing.
     #[serde(default)]
@@ -501,11 +502,49 @@ impl Default for Numerics {
     }
 }
 
+/// Prefix of the error `named_once` gives for a name defined twice.
+const DEFINED_TWICE: &str = "defined twice: ";
+
+/// An object of named entries (materials) whose names must differ: a JSON object may repeat a
+/// key, and serde's maps would keep the last entry without a word.
+fn named_once<'de, D, V>(deserializer: D) -> Result<BTreeMap<String, V>, D::Error>
+where
+    D: serde::Deserializer<'de>,
+    V: Deserialize<'de>,
+{
+    struct Entries<V>(std::marker::PhantomData<V>);
+    impl<'de, V: Deserialize<'de>> serde::de::Visitor<'de> for Entries<V> {
+        type Value = BTreeMap<String, V>;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("an object of named entries")
+        }
+        fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<Self::Value, A::Error> {
+            let mut entries = BTreeMap::new();
+            while let Some(name) = map.next_key::<String>()? {
+                if entries.contains_key(&name) {
+                    return Err(serde::de::Error::custom(format!("{DEFINED_TWICE}`{name}`")));
+                }
+                let value = map.next_value()?;
+                entries.insert(name, value);
+            }
+            Ok(entries)
+        }
+    }
+    deserializer.deserialize_map(Entries(std::marker::PhantomData))
+}
+
 /// Reads and validates a case file. Errors name the file and the field.
 pub fn load(path: &Path) -> Result<Case, InputError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path)
+    let bytes = std::fs::read(path)
         .map_err(|e| InputError::new(&file, format!("cannot read the case file: {e}"), "check the path"))?;
+    let text = String::from_utf8(bytes).map_err(|e| {
+        InputError::new(
+            &file,
+            format!("is not UTF-8 text: byte {} is no UTF-8 character", e.utf8_error().valid_up_to()),
+            "save the case file as UTF-8 (JSON is UTF-8; an editor's \"ANSI\" or Latin-1 encoding is not)",
+        )
+    })?;
     let case = parse(&text, &file)?;
     validate(&case, &file)?;
     Ok(case)
@@ -528,6 +567,8 @@ pub fn parse(text: &str, file: &str) -> Result<Case, InputError> {
             format!("a case file is one object {{ \"domain\": ..., \"time\": ..., ... }}; {SCHEMA_HINT}"),
         ));
     }
+    // A byte-order mark, as Windows editors write it, is no JSON but harmless.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let de = &mut serde_json::Deserializer::from_str(text);
     serde_path_to_error::deserialize(de).map_err(|e| parse_error(text, file, e))
 }
@@ -718,6 +759,15 @@ fn parse_error(text: &str, file: &str, e: serde_path_to_error::Error<serde_json:
         if path.is_empty() { file.to_string() } else { format!("{file}: field `{}`", path_text(path)) }
     };
     match inner.classify() {
+        // serde_json reports an array longer than its field allows (a 4th coordinate) as a
+        // syntax error, but at the field's path.
+        serde_json::error::Category::Syntax if message == "trailing characters" && !path.is_empty() => {
+            return InputError::new(
+                located(&path),
+                format!("has more elements than it allows{position}"),
+                format!("give as many numbers as the field takes (three for a point or vector); {SCHEMA_HINT}"),
+            );
+        }
         serde_json::error::Category::Syntax | serde_json::error::Category::Eof => {
             return InputError::new(
                 file,
@@ -823,6 +873,13 @@ fn parse_error(text: &str, file: &str, e: serde_path_to_error::Error<serde_json:
             format!("has an invalid value: expected {expected}, got {unexpected}{position}")
         };
         return InputError::new(located(&at), problem, fix);
+    }
+    if let Some(name) = message.strip_prefix(DEFINED_TWICE) {
+        return InputError::new(
+            located(&path),
+            format!("{name} is defined twice{position}"),
+            "give each entry its own name (only one of the two definitions would be used)",
+        );
     }
     if message.contains("untagged enum TimeStep") {
         return InputError::new(

@@ -15,6 +15,10 @@ fn number(value: f64) -> String {
     text
 }
 
+/// Longest name of a wall or particle set: a wall's mesh file is `wall_NN_<name>.vtp`, and file
+/// systems allow 255 bytes a file name.
+const MAX_NAME_CHARS: usize = 100;
+
 struct Checker<'a> {
     file: &'a str,
 }
@@ -65,6 +69,15 @@ impl Checker<'_> {
         }
     }
 
+    /// A signed value the simulation can hold in f32 (a speed, a rate of turn).
+    fn finite(&self, field: &str, value: f64, unit: &str) -> Result<(), InputError> {
+        if value.abs() <= f32::MAX as f64 {
+            Ok(())
+        } else {
+            Err(self.beyond_single_precision(field, value.abs(), "magnitudes up to 3.4e38", unit))
+        }
+    }
+
     fn finite_vec(&self, field: &str, v: &Vec3) -> Result<(), InputError> {
         // Finite in f32, which the simulation computes in.
         if v.iter().all(|x| x.abs() <= f32::MAX as f64) {
@@ -79,6 +92,18 @@ impl Checker<'_> {
         }
     }
 
+    /// A direction: finite and not zero once normalised in f32 (the simulation's precision).
+    fn direction(&self, field: &str, v: &Vec3, fix: &str) -> Result<(), InputError> {
+        self.finite_vec(field, v)?;
+        let length = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let unit = v.map(|x| (x / length) as f32);
+        if length > 0.0 && unit.iter().map(|x| x * x).sum::<f32>() > 0.5 {
+            Ok(())
+        } else {
+            Err(self.fail(field, "is the zero vector", fix))
+        }
+    }
+
     /// A name: not empty, and distinct from the `earlier` ones also as it appears in file and
     /// column names (`file_safe`).
     fn name<'n>(
@@ -90,6 +115,14 @@ impl Checker<'_> {
     ) -> Result<(), InputError> {
         if name.is_empty() {
             return Err(self.fail(field, "is empty", fix));
+        }
+        let length = name.chars().count();
+        if length > MAX_NAME_CHARS {
+            return Err(self.fail(
+                field,
+                format!("is {length} characters long; names end up in file names and columns"),
+                format!("give a name of at most {MAX_NAME_CHARS} characters"),
+            ));
         }
         if let Some(other) = earlier.find(|other| file_safe(other) == file_safe(name)) {
             let problem = if other == name {
@@ -277,6 +310,18 @@ impl Checker<'_> {
                 if let SizeDistribution::Normal { mean, std_dev, .. } = size {
                     self.positive(&format!("{field}.mean"), *mean, "m")?;
                     self.non_negative(&format!("{field}.std_dev"), *std_dev)?;
+                    if !(min..=max).contains(&mean) {
+                        return Err(self.fail(
+                            &format!("{field}.mean"),
+                            format!(
+                                "{} m is outside [min, max] = [{}, {}] m",
+                                number(*mean),
+                                number(*min),
+                                number(*max)
+                            ),
+                            "give the mean of the clipped normal between min and max (all in metres)",
+                        ));
+                    }
                 }
                 Ok(())
             }
@@ -480,6 +525,9 @@ pub fn validate(case: &Case, file: &str) -> Result<(), InputError> {
             if let Some(s) = fill.spacing {
                 c.positive(&format!("{f}.fill.spacing"), s, "m")?;
             }
+            if let Some(velocity) = &fill.velocity {
+                c.finite_vec(&format!("{f}.fill.velocity"), velocity)?;
+            }
             c.holds_particles(&format!("{f}.fill"), &fill.min, &fill.max, set.size.max_diameter())?;
             if fill.arrangement == Arrangement::Random && fill.count.is_none() {
                 return Err(c.fail(
@@ -610,14 +658,17 @@ pub fn validate(case: &Case, file: &str) -> Result<(), InputError> {
                 c.transform(&format!("{f}.shape.transform"), transform)?;
                 c.finite_vec(&format!("{f}.shape.surface_velocity"), surface_velocity)?;
             }
-            WallShape::Plane { normal, size, length_direction, .. } => {
-                if normal.iter().map(|x| x * x).sum::<f64>() <= 0.0 {
-                    return Err(c.fail(
-                        &format!("{f}.shape.normal"),
-                        "is the zero vector",
-                        "give the direction the plane faces, e.g. [0, 0, 1]",
-                    ));
+            WallShape::Plane { point, normal, size, length_direction, surface_velocity } => {
+                c.finite_vec(&format!("{f}.shape.point"), point)?;
+                c.direction(
+                    &format!("{f}.shape.normal"),
+                    normal,
+                    "give the direction the plane faces, e.g. [0, 0, 1]",
+                )?;
+                if let Some(direction) = length_direction {
+                    c.finite_vec(&format!("{f}.shape.length_direction"), direction)?;
                 }
+                c.finite_vec(&format!("{f}.shape.surface_velocity"), surface_velocity)?;
                 if length_direction.is_some() && size.is_none() {
                     return Err(c.fail(
                         &format!("{f}.shape.length_direction"),
@@ -632,16 +683,25 @@ pub fn validate(case: &Case, file: &str) -> Result<(), InputError> {
             }
             WallShape::Cylinder { axis_start, axis_end, radius, rpm, surface_speed, .. } => {
                 c.positive(&format!("{f}.shape.radius"), *radius, "m")?;
-                let len2: f64 = (0..3).map(|k| (axis_end[k] - axis_start[k]).powi(2)).sum();
-                if len2 <= 0.0 {
+                c.finite_vec(&format!("{f}.shape.axis_start"), axis_start)?;
+                c.finite_vec(&format!("{f}.shape.axis_end"), axis_end)?;
+                // The axis as the simulation holds it: between the f32 end points.
+                let axis = (0..3).map(|k| axis_end[k] as f32 - axis_start[k] as f32);
+                if axis.map(|d| d * d).sum::<f32>() < f32::MIN_POSITIVE {
                     return Err(c.fail(
                         &format!("{f}.shape.axis_end"),
-                        "equals axis_start",
+                        "equals axis_start (in single precision, which the simulation computes in)",
                         "give the two end points of the cylinder axis",
                     ));
                 }
                 if rpm.is_some() && surface_speed.is_some() {
                     return Err(c.fail(&f, "gives both `rpm` and `surface_speed`", "give one of them"));
+                }
+                if let Some(rpm) = rpm {
+                    c.finite(&format!("{f}.shape.rpm"), *rpm, "revolutions per minute")?;
+                }
+                if let Some(speed) = surface_speed {
+                    c.finite(&format!("{f}.shape.surface_speed"), *speed, "m/s")?;
                 }
             }
         }

@@ -99,11 +99,17 @@ pub fn load_stl(path: &Path, transform: &Transform) -> Result<StlTriangles, Inpu
     if bytes.is_empty() {
         return Err(InputError::new(&file, "is empty (0 bytes)", "export the mesh again or copy the whole file"));
     }
-    let is_ascii = bytes.starts_with(b"solid") && bytes.windows(5).take(4096).any(|w| w == b"facet");
+    // ASCII STL as exporters write it: keywords in either case, after a byte-order mark or blank
+    // lines, and a `solid` name of any length. A binary STL whose header starts with "solid" (many
+    // CAD tools write one) has exactly the size its triangle count announces.
+    let text = ascii_stl_text(&bytes);
+    let binary_size_fits = bytes.len() >= 84
+        && bytes.len() as u64 == 84 + 50 * u32::from_le_bytes(bytes[80..84].try_into().unwrap()) as u64;
+    let is_ascii = text.starts_with(b"solid") && !binary_size_fits && text.windows(5).any(|w| w == b"facet");
     // Text without a facet is no STL of either kind (a binary STL's triangle count and floats
     // are bytes outside printable text); read as binary it would seem to announce a triangle
     // count made of four letters.
-    let is_text = bytes.iter().take(512).all(|b| b.is_ascii_graphic() || b.is_ascii_whitespace());
+    let is_text = text.iter().take(512).all(|b| b.is_ascii_graphic() || b.is_ascii_whitespace());
     if !is_ascii && is_text {
         return Err(InputError::new(
             &file,
@@ -112,7 +118,7 @@ pub fn load_stl(path: &Path, transform: &Transform) -> Result<StlTriangles, Inpu
         ));
     }
     let raw_triangles: Vec<[[f32; 3]; 3]> =
-        if is_ascii { read_ascii_stl(bytes, &file)? } else { read_binary_stl(&bytes, &file)? };
+        if is_ascii { read_ascii_stl(text, &file)? } else { read_binary_stl(&bytes, &file)? };
     let mut triangles = Vec::new();
     let mut degenerate = 0;
     let file_reach = raw_triangles.iter().flatten().flatten().fold(0.0f32, |m, c| m.max(c.abs()));
@@ -184,6 +190,15 @@ fn read_binary_stl(bytes: &[u8], file: &str) -> Result<Vec<[[f32; 3]; 3]>, Input
 }
 
 /// ASCII STL through `stl_io`, which wants "solid " with a space on the first line.
+/// The file as `read_ascii_stl` reads it: without a UTF-8 byte-order mark and leading white
+/// space, in lower case (keywords and exponents; a name's non-ASCII bytes are kept).
+fn ascii_stl_text(bytes: &[u8]) -> Vec<u8> {
+    let text = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(bytes);
+    let start = text.iter().position(|b| !b.is_ascii_whitespace()).unwrap_or(text.len());
+    text[start..].to_ascii_lowercase()
+}
+
+/// An ASCII STL (`ascii_stl_text`).
 fn read_ascii_stl(mut bytes: Vec<u8>, file: &str) -> Result<Vec<[[f32; 3]; 3]>, InputError> {
     if !bytes.starts_with(b"solid ") {
         bytes.splice(5..5, *b" ");
