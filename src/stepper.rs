@@ -5,7 +5,7 @@ use crate::record::{Recorder, StepWork};
 use crate::world::World;
 use crate::world::inflow::{InflowProgress, feed, owing};
 use crate::world::particles::{NewParticle, Particles, occupied};
-use glam::{Vec3, Vec4};
+use glam::{DVec3, Vec3, Vec4};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -131,7 +131,18 @@ impl SimState {
         warnings: &mut Vec<String>,
     ) -> Vec<(NewParticle, u32)> {
         let max_diameter = 2.0 * world.max_radius as f64;
-        let new = feed(&world.inflows, &mut self.inflow, &world.kinds, present, self.time, max_diameter, warnings);
+        let overlaps_wall =
+            |p: DVec3, radius: f64| world.walls.overlapped_by(&world.grid, p.as_vec3(), radius as f32).is_some();
+        let new = feed(
+            &world.inflows,
+            &mut self.inflow,
+            &world.kinds,
+            present,
+            self.time,
+            max_diameter,
+            &overlaps_wall,
+            warnings,
+        );
         new.into_iter()
             .map(|particle| {
                 self.inserted_mass += particle.mass as f64;

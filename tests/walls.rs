@@ -303,3 +303,46 @@ fn a_roll_turning_at_rpm_spins_a_sphere_on_it_up_to_rolling() {
     assert!(rel(v.x as f64, 2.0 / 7.0 * surface_speed) < 0.01, "v_x = {}", v.x);
     assert!(rel(w.y as f64, -2.5 * v.x as f64 / RADIUS as f64) < 0.01, "ω_y = {}", w.y);
 }
+
+/// A fill box and an inflow box that cross a wall (a tilted plane, both sides) leave empty the
+/// positions whose sphere would overlap it: every particle placed lies at least its radius from
+/// the plane, the fill keeps exactly the lattice positions that do (counted on the same fill
+/// without the wall), and the skipped ones are warned about. Overlapping placements used to blow
+/// up at the first step with advice about the stiffness.
+#[test]
+fn fills_and_inflows_leave_positions_overlapping_walls_empty() {
+    let normal = glam::DVec3::new(0.5, 0.0, 1.0).normalize();
+    let tilted = json!([{"name": "tilted", "material": "w",
+        "shape": {"type": "plane", "point": [0, 0, 0], "normal": normal.to_array()}}]);
+    let mut case = base_case(linear_material(1e4, 0.5, 0.3, 0.0), [0.0, 0.0, -9.81], tilted, 0.02);
+    // The fill at y < 0, the inflow at y > 0: the plane crosses both boxes.
+    case["particle_sets"][0]["fill"] = json!({"min": [-0.05, -0.05, -0.05], "max": [0.05, -0.002, 0.05]});
+    case["inflows"] = json!([{"particle_set": "p", "region": {"type": "box", "min": [-0.05, 0.002, -0.05],
+        "max": [0.05, 0.05, 0.05]}, "count_rate": 2e4, "stop": 1.0}]);
+    let clearance = |p: Vec3| (p.as_dvec3().dot(normal)).abs();
+    let mut no_wall = case.clone();
+    no_wall["walls"] = json!([]);
+    let lattice = world(&no_wall).initial.position.clone();
+    let clear = lattice.iter().filter(|p| clearance(p.truncate()) >= p.w as f64).count();
+    let w = world(&case);
+    let placed = &w.initial.position;
+    assert!(clear > 0 && clear < lattice.len(), "the plane should cross the fill: {clear} of {}", lattice.len());
+    assert_eq!(placed.len(), clear, "the fill keeps exactly the positions clear of the plane");
+    assert!(placed.iter().all(|p| clearance(p.truncate()) >= p.w as f64));
+    let warning = format!(
+        "{} of the fill's {} positions overlap walls (the first `tilted`)",
+        lattice.len() - clear,
+        lattice.len()
+    );
+    assert!(w.warnings.iter().any(|m| m.contains(&warning)), "{:?}", w.warnings);
+
+    let mut state = granflow::cpu::initial_state(&w);
+    state.time = 0.005;
+    let mut warnings = Vec::new();
+    let present = state.particles.position.clone();
+    let inserted = state.take_inflow(&w, &present, &mut warnings);
+    assert!(inserted.len() >= 50, "the inflow inserted {} particles", inserted.len());
+    for (p, _) in &inserted {
+        assert!(clearance(p.position) >= p.radius as f64, "an inflow particle overlaps the plane: {:?}", p.position);
+    }
+}

@@ -241,6 +241,7 @@ pub fn feed(
     existing: &[Vec4],
     time: f64,
     max_diameter: f64,
+    overlaps_wall: &dyn Fn(DVec3, f64) -> bool,
     warnings: &mut Vec<String>,
 ) -> Vec<NewParticle> {
     let mut out = Vec::new();
@@ -257,7 +258,7 @@ pub fn feed(
             let radius = 0.5 * diameter;
             let placed = (0..PLACEMENT_ATTEMPTS)
                 .map(|_| source.sample_position(&mut rng, radius))
-                .find(|p| !overlap.overlaps(*p, radius));
+                .find(|p| !overlap.overlaps(*p, radius) && !overlaps_wall(*p, radius));
             let Some(position) = placed else { break };
             prog.rng = rng;
             let spread = source.velocity_spread;

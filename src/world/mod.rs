@@ -430,6 +430,28 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
                 }
                 Arrangement::Random => inflow::random_fill(kind, lo, hi, fill.count.unwrap_or(0), v, fill.seed),
             };
+            // A fill may enclose walls (a box around a bin): its positions that overlap one stay empty.
+            let generated = placed.len();
+            let mut first_wall = None;
+            let placed: Vec<NewParticle> = placed
+                .into_iter()
+                .filter(|p| match wall_set.overlapped_by(&grid, p.position, p.radius) {
+                    Some(wall) => {
+                        first_wall.get_or_insert(wall);
+                        false
+                    }
+                    None => true,
+                })
+                .collect();
+            if let Some(wall) = first_wall {
+                warnings.push(format!(
+                    "particle set `{}`: {} of the fill's {generated} positions overlap walls (the first `{}`) and are \
+                     left empty",
+                    set.name,
+                    generated - placed.len(),
+                    geometry.walls[wall as usize].name
+                ));
+            }
             if placed.is_empty() {
                 warnings.push(format!(
                     "particle set `{}`: the fill places no particle (its count is 0, or its box is narrower \

@@ -24,6 +24,21 @@ pub struct WallSet {
     pub meshes: Vec<WallMesh>,
 }
 
+impl WallSet {
+    /// The wall (index) of the first primitive that a sphere of `radius` at `p` overlaps (its
+    /// centre nearer the surface than the radius), with `grid` the binning grid of `wall_cells`
+    /// and `radius` within the reach it was binned for: fills and inflows place no particle there.
+    pub fn overlapped_by(&self, grid: &GridSpec, p: Vec3, radius: f32) -> Option<u32> {
+        let cell = grid.cell_index(p);
+        self.wall_cells
+            .cell(cell)
+            .iter()
+            .map(|&i| &self.primitives[i as usize])
+            .find(|prim| surface_distance(prim, p) < radius)
+            .map(|prim| prim.wall)
+    }
+}
+
 /// Triangles read from an STL file, after the transform, with degenerate ones dropped.
 pub struct StlTriangles {
     pub triangles: Vec<[Vec3; 3]>,
