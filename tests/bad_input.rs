@@ -1834,3 +1834,49 @@ fn long_arrays_repeated_names_and_other_encodings_are_named() {
     assert_eq!(o.status.code(), Some(1), "{stderr}");
     assert_message(&stderr, "case.json", "is not UTF-8 text", "save the case file as UTF-8");
 }
+
+/// Dashpots faster than the time step are refused, with the largest value that passes: the
+/// rolling dashpot and the viscous bridge force, which the time step (chosen from the contact
+/// duration) does not cover. The largest value advised is accepted, 1.3 times it is not. A
+/// rolling damping of 10 used to end a settling bed with 8 times the kinetic energy it started
+/// with, a viscosity of 10⁴ Pa s "dissipated" 10⁷ times the energy there was, both with exit 0.
+#[test]
+fn dashpots_faster_than_the_time_step_are_refused() {
+    let rolling = |eta: f64| {
+        let mut case = base_case();
+        for material in ["/materials/glass", "/wall_materials/steel"] {
+            set(&mut case, &format!("{material}/rolling_friction"), json!(0.5));
+            set(&mut case, &format!("{material}/rolling_damping"), json!(eta));
+        }
+        case
+    };
+    let s = Scratch::new("rolling_damping_far_too_high");
+    let stderr = rejected_in(&s, &rolling(1000.0));
+    assert_message(
+        &stderr,
+        "the pair `glass`–`steel`",
+        "its rolling_damping η_r = 1000 would stop the spin of the smallest `beads` particles in",
+        "give a rolling_damping of at most",
+    );
+    let most = number_after(&stderr, "give a rolling_damping of at most");
+    assert!(most > 0.3 && most < 1000.0, "{stderr}");
+    expect_accepted("rolling_damping_at_its_limit", rolling(most));
+    expect_rejected("rolling_damping_beyond_its_limit", rolling(1.3 * most), "the pair", "rolling_damping", "at most");
+
+    let viscous = |viscosity: f64| {
+        let moisture = json!({ "water_content_wt_pct": 1.0, "viscosity": viscosity });
+        with(base_case(), "/materials/glass/moisture", moisture)
+    };
+    let s = Scratch::new("viscosity_far_too_high");
+    let stderr = rejected_in(&s, &viscous(1e4));
+    assert_message(
+        &stderr,
+        "the pair `glass`–`glass`",
+        "its liquid viscosity 10000 Pa s would stop the approach of the smallest `beads` particles in",
+        "give moisture.viscosity at most",
+    );
+    let most = number_after(&stderr, "give moisture.viscosity at most");
+    assert!(most > 1e-3 && most < 1e4, "{stderr}");
+    expect_accepted("viscosity_at_its_limit", viscous(most));
+    expect_rejected("viscosity_beyond_its_limit", viscous(1.3 * most), "the pair", "liquid viscosity", "at most");
+}

@@ -9,7 +9,7 @@ pub mod walls;
 
 use crate::case::{Arrangement, Case, InflowRegion, InputError, NormalModel, TimeStep};
 use crate::grid::GridSpec;
-use crate::layout::{BRIDGE_NONE, ContactSlot, SimParams, WallContactSlot};
+use crate::layout::{BRIDGE_NONE, ContactSlot, MODEL_HERTZ, SimParams, WallContactSlot};
 use crate::physics::capillary::rupture_distance;
 use glam::{DVec3, Vec3};
 use inflow::{FeedRate, InflowShape, InflowSource};
@@ -141,6 +141,94 @@ impl World {
 /// Most steps a case may ask for: 10¹⁰ steps of even a few particles run for weeks; more means a
 /// unit is wrong somewhere (a stiffness in N/mm, a density in g/cm³, a time in ms).
 const MAX_STEPS: f64 = 1e10;
+
+/// Refuses dampers faster than the time step: velocity Verlet integrates a dashpot of
+/// coefficient c on a body of inertia m stably only while c dt / m < 2, and a dashpot that more
+/// than stops in one step the motion it damps (c dt / m > 1) already makes it oscillate. The step
+/// is chosen from the contact duration, which covers the normal and tangential dashpots but not
+/// two others: the rolling dashpot c_r = 2 η_r sqrt(I_r k_r) acting on a particle's spin (inertia
+/// 2/5 m r²), and the viscous bridge force 6π η R*² v / S at its closest gap S = 0.01 R*
+/// (`cpu::contacts::VISCOUS_MIN_SEPARATION`). Each is checked for the smallest particles of every
+/// kind against an equal sphere and against a wall, with the normal stiffness of a linear pair, or
+/// of a Hertz pair at 5 % overlap (where a run stops).
+fn check_dampers(
+    kinds: &[ParticleKind],
+    contacts: &ContactTables,
+    names: (&[String], &[String]),
+    dt: f64,
+    file: &str,
+) -> Result<(), InputError> {
+    let (material_names, wall_material_names) = names;
+    let (n_mat, n_wall) = (material_names.len(), wall_material_names.len());
+    // The fastest of each dashpot: (c dt / inertia, the pair's value, particle set, pair).
+    type Fastest = Option<(f64, f64, String, String)>;
+    let (mut rolling, mut viscous): (Fastest, Fastest) = (None, None);
+    let keep_fastest = |fastest: &mut Fastest, ratio: f64, value: f64, kind: &str, pair: &dyn Fn() -> String| {
+        if ratio > 1.0 && fastest.as_ref().is_none_or(|f| ratio > f.0) {
+            *fastest = Some((ratio, value, kind.to_string(), pair()));
+        }
+    };
+    for kind in kinds {
+        let (r, m) = (kind.min_radius(), kind.mass(kind.min_radius()));
+        let spin_inertia = 0.4 * m * r * r;
+        let mine = kind.material as usize;
+        // (pair, partner name, R*, m*, rolling inertia I_r): an equal sphere, or a wall.
+        let partners = (0..n_mat)
+            .map(|j| (&contacts.particle[mine * n_mat + j], &material_names[j], 0.5 * r, 0.5 * m, 0.7 * m * r * r))
+            .chain(
+                (0..n_wall)
+                    .map(|w| (&contacts.wall[mine * n_wall + w], &wall_material_names[w], r, m, 1.4 * m * r * r)),
+            );
+        for (pair, partner, r_eff, m_eff, rolling_inertia) in partners {
+            let name = || format!("`{}`–`{partner}`", material_names[mine]);
+            let stiffness = if pair.model == MODEL_HERTZ {
+                2.0 * pair.normal_stiffness as f64 * (r_eff * 0.05 * r).sqrt()
+            } else {
+                pair.normal_stiffness as f64
+            };
+            let (mu_r, eta_r) = (pair.rolling_friction as f64, pair.rolling_damping as f64);
+            let rolling_stiffness = 2.25 * stiffness * (mu_r * r_eff).powi(2);
+            let ratio = 2.0 * eta_r * (rolling_inertia * rolling_stiffness).sqrt() * dt / spin_inertia;
+            keep_fastest(&mut rolling, ratio, eta_r, &kind.name, &name);
+            let viscosity = if pair.bridge_law == BRIDGE_NONE { 0.0 } else { pair.liquid_viscosity as f64 };
+            let closest = crate::cpu::contacts::VISCOUS_MIN_SEPARATION as f64 * r_eff;
+            let ratio = 6.0 * std::f64::consts::PI * viscosity * r_eff * r_eff / closest * dt / m_eff;
+            keep_fastest(&mut viscous, ratio, viscosity, &kind.name, &name);
+        }
+    }
+    if let Some((ratio, eta_r, kind, pair)) = rolling {
+        return Err(InputError::new(
+            format!("{file}: the pair {pair}"),
+            format!(
+                "its rolling_damping η_r = {eta_r} would stop the spin of the smallest `{kind}` particles in {:.2} \
+                 of a time step (dt = {dt:.3e} s): explicit integration then adds energy",
+                1.0 / ratio
+            ),
+            format!(
+                "give a rolling_damping of at most {:.2e} for this pair, the tightest (1 is critical damping; 0.3 is \
+                 usual), or a smaller time step",
+                floor_significant(eta_r / ratio, 3)
+            ),
+        ));
+    }
+    if let Some((ratio, viscosity, kind, pair)) = viscous {
+        return Err(InputError::new(
+            format!("{file}: the pair {pair}"),
+            format!(
+                "its liquid viscosity {viscosity} Pa s would stop the approach of the smallest `{kind}` particles \
+                 in {:.2} of a time step (dt = {dt:.3e} s) at the closest gap of the viscous force (1 % of R*): \
+                 explicit integration then adds energy",
+                1.0 / ratio
+            ),
+            format!(
+                "give moisture.viscosity at most {:.2e} Pa s for this pair, the tightest (water: 1e-3), or a smaller \
+                 time step",
+                floor_significant(viscosity / ratio, 3)
+            ),
+        ));
+    }
+    Ok(())
+}
 
 /// The run must take at least one step and at most `MAX_STEPS`, and write at most a frame a step.
 fn check_step_count(case: &Case, dt: f64, file: &str) -> Result<(), InputError> {
@@ -284,6 +372,7 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
         }
     };
     check_step_count(&case, dt, file)?;
+    check_dampers(&kinds, &contacts, (&material_names, &wall_material_names), dt, file)?;
     for (i, inflow) in case.inflows.iter().enumerate() {
         if inflow.start >= case.time.end_time {
             warnings.push(format!(
