@@ -914,6 +914,10 @@ fn grid_that_would_not_fit_in_memory() {
     // How much memory: 1e15 cells × 8 bytes = 7.451e6 GiB (exponent notation from 1e6 GiB on).
     assert!(stderr.contains("7.451e6 GiB"), "{stderr}");
     assert!(stderr.contains("numerics.max_grid_memory"), "{stderr}");
+    // A small limit is given in MiB or bytes, not as "0.0 GiB".
+    let s = Scratch::new("grid_above_a_small_limit");
+    let stderr = rejected_in(&s, &with(base_case(), "/numerics", json!({ "max_grid_memory": 100 })));
+    assert!(stderr.contains("of memory, above numerics.max_grid_memory = 100 bytes"), "{stderr}");
     // A domain whose cell count overflows 64-bit integers is still reported with the true count.
     let s = Scratch::new("grid_that_would_not_fit_in_memory_overflow");
     let stderr = rejected_in(&s, &huge(3e6));
@@ -1838,8 +1842,8 @@ fn long_arrays_repeated_names_and_other_encodings_are_named() {
 /// Dashpots faster than the time step are refused, with the largest value that passes: the
 /// rolling dashpot and the viscous bridge force, which the time step (chosen from the contact
 /// duration) does not cover. The largest value advised is accepted, 1.3 times it is not. A
-/// rolling damping of 10 used to end a settling bed with 8 times the kinetic energy it started
-/// with, a viscosity of 10⁴ Pa s "dissipated" 10⁷ times the energy there was, both with exit 0.
+/// rolling damping of 10 used to end a settling bed with 8 times the kinetic energy it ends with
+/// at 0.3, a viscosity of 10⁴ Pa s "dissipated" 10⁷ times the energy there was, both with exit 0.
 #[test]
 fn dashpots_faster_than_the_time_step_are_refused() {
     let rolling = |eta: f64| {
@@ -1855,7 +1859,7 @@ fn dashpots_faster_than_the_time_step_are_refused() {
     assert_message(
         &stderr,
         "the pair `glass`–`steel`",
-        "its rolling_damping η_r = 1000 would stop the spin of the smallest `beads` particles in",
+        "its rolling_damping η_r = 1000 would stop the spin of the smallest `beads` particles within one step",
         "give a rolling_damping of at most",
     );
     let most = number_after(&stderr, "give a rolling_damping of at most");
@@ -1872,11 +1876,27 @@ fn dashpots_faster_than_the_time_step_are_refused() {
     assert_message(
         &stderr,
         "the pair `glass`–`glass`",
-        "its liquid viscosity 10000 Pa s would stop the approach of the smallest `beads` particles in",
+        "its liquid viscosity 10000 Pa s would stop the approach of the smallest `beads` particles within one step",
         "give moisture.viscosity at most",
     );
     let most = number_after(&stderr, "give moisture.viscosity at most");
     assert!(most > 1e-3 && most < 1e4, "{stderr}");
     expect_accepted("viscosity_at_its_limit", viscous(most));
     expect_rejected("viscosity_beyond_its_limit", viscous(1.3 * most), "the pair", "liquid viscosity", "at most");
+}
+
+/// A discrete size of mass fraction 0 is never drawn, so it neither sizes the boxes nor the grid
+/// (it was taken as the largest diameter, and a fill narrower than it refused); checkpoints closer
+/// than 100 steps are warned about (each writes the whole state and waits for the disk).
+#[test]
+fn unused_sizes_and_frequent_checkpoints() {
+    let sizes = json!({ "type": "discrete", "sizes": [{ "diameter": DIAMETER, "mass_fraction": 1.0 },
+        { "diameter": 0.05, "mass_fraction": 0.0 }] });
+    let stdout = expect_accepted("discrete_size_never_drawn", with(base_case(), "/particle_sets/0/size", sizes));
+    let cells = |stdout: &str| stdout.lines().find(|l| l.starts_with("grid")).map(String::from).expect("a grid line");
+    assert_eq!(cells(&stdout), cells(&expect_accepted("constant_size", base_case())));
+    let stdout = expect_accepted("checkpoint_every_step", with(base_case(), "/time/checkpoint_interval", json!(1e-9)));
+    assert!(stdout.contains("time.checkpoint_interval = 0.000000001 s is 1 steps"), "{stdout}");
+    assert!(stdout.contains("checkpoint every 100 steps or more"), "{stdout}");
+    assert!(!expect_accepted("checkpoint_default", base_case()).contains("checkpoint_interval"));
 }

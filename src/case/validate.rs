@@ -1,18 +1,11 @@
 //! Range checks on a parsed case. Each error names the field path and how to fix it.
 
 use super::*;
+use crate::output::csv::number_text as number;
 
 /// The smallest of a box's three extents.
 fn narrowest_extent(min: &Vec3, max: &Vec3) -> f64 {
     (0..3).map(|k| max[k] - min[k]).fold(f64::MAX, f64::min)
-}
-
-/// `value` as the time series writes it: plain for magnitudes in [1e-3, 1e7), else with an
-/// exponent, so that 1e-300 is not printed as 300 digits.
-fn number(value: f64) -> String {
-    let mut text = String::new();
-    crate::output::csv::push_number(&mut text, value);
-    text
 }
 
 /// Longest name of a wall or particle set: a wall's mesh file is `wall_NN_<name>.vtp`, and file
@@ -398,16 +391,24 @@ fn grid_memory(c: &Checker, case: &Case) -> Result<(), InputError> {
     if bytes <= limit {
         return Ok(());
     }
-    // GiB, in plain notation while it is short.
+    // In GiB, in plain notation while it is short, or in MiB and bytes when it is small.
     let gib = |bytes: f64| {
         let g = bytes / (1u64 << 30) as f64;
-        if g < 1e6 { format!("{g:.1}") } else { format!("{g:.3e}") }
+        if g >= 1e6 {
+            format!("{g:.3e} GiB")
+        } else if g >= 0.1 {
+            format!("{g:.1} GiB")
+        } else if bytes >= (1u64 << 20) as f64 {
+            format!("{:.1} MiB", bytes / (1u64 << 20) as f64)
+        } else {
+            format!("{bytes:.0} bytes")
+        }
     };
     Err(c.fail(
         "domain",
         format!(
             "the binning grid would need {} x {} x {} = {cells:.3e} cells of {diameter:.3e} m (the largest particle \
-             diameter), {} GiB of memory, above numerics.max_grid_memory = {} GiB",
+             diameter), {} of memory, above numerics.max_grid_memory = {}",
             number(dims[0]),
             number(dims[1]),
             number(dims[2]),
@@ -416,7 +417,7 @@ fn grid_memory(c: &Checker, case: &Case) -> Result<(), InputError> {
         ),
         format!(
             "shrink the domain to the region the particles can reach (a domain of {:.3e} m³ fits at this particle size), \
-             or raise numerics.max_grid_memory (in bytes) if the machine has {} GiB to spare",
+             or raise numerics.max_grid_memory (in bytes) if the machine has {} to spare",
             limit / 8.0 * diameter.powi(3),
             gib(bytes)
         ),

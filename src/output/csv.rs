@@ -78,6 +78,13 @@ pub(crate) fn push_number(text: &mut String, value: f64) {
     .expect("formatting into a String cannot fail");
 }
 
+/// `value` as `push_number` writes it (messages use it too: 1e-300 is not 300 digits).
+pub(crate) fn number_text(value: f64) -> String {
+    let mut text = String::new();
+    push_number(&mut text, value);
+    text
+}
+
 /// The header line with its newline. Names are written unquoted, so characters that would need CSV
 /// quoting are rejected instead.
 fn header_line(path: &Path, header: &[&str]) -> io::Result<String> {

@@ -101,7 +101,7 @@ pub fn damping_ratio_for_restitution(model: NormalModel, restitution: f64) -> Re
     while achieved_restitution(model, upper) > restitution {
         if upper >= MAX_DAMPING_RATIO {
             return Err(format!(
-                "{model:?} contacts reach restitution {restitution} only with a damping ratio above \
+                "{model:?} contacts reach restitution {restitution:e} only with a damping ratio above \
                  {MAX_DAMPING_RATIO} (which gives {:.3e})",
                 achieved_restitution(model, upper)
             ));

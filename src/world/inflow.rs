@@ -234,6 +234,7 @@ pub fn owing_region(
 /// Inserts what each inflow owes at `time` and returns the new particles; pushes a warning the
 /// first time an inflow falls more than 10 % behind its rate. `existing` holds the centres and
 /// radii of the particles present, at least of those in `owing_region`.
+#[allow(clippy::too_many_arguments)]
 pub fn feed(
     sources: &[InflowSource],
     progress: &mut [InflowProgress],

@@ -111,7 +111,8 @@ fn resolve_pair(
         }
     };
     let damping_ratio = damping_ratio_for_restitution(solver_model, restitution).map_err(|e| {
-        InputError::new(location, format!("restitution {restitution}: {e}"), "choose a larger restitution")
+        let shown = crate::output::csv::number_text(restitution);
+        InputError::new(location, format!("restitution {shown}: {e}"), "choose a larger restitution")
     })?;
     Ok(ContactParams {
         model,

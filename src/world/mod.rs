@@ -138,6 +138,9 @@ impl World {
     }
 }
 
+/// Checkpoints closer than this many steps are warned about (each writes and syncs the state).
+const CHECKPOINT_STEPS_WARNED: f64 = 100.0;
+
 /// Most steps a case may ask for: 10¹⁰ steps of even a few particles run for weeks; more means a
 /// unit is wrong somewhere (a stiffness in N/mm, a density in g/cm³, a time in ms).
 const MAX_STEPS: f64 = 1e10;
@@ -200,9 +203,8 @@ fn check_dampers(
         return Err(InputError::new(
             format!("{file}: the pair {pair}"),
             format!(
-                "its rolling_damping η_r = {eta_r} would stop the spin of the smallest `{kind}` particles in {:.2} \
-                 of a time step (dt = {dt:.3e} s): explicit integration then adds energy",
-                1.0 / ratio
+                "its rolling_damping η_r = {eta_r} would stop the spin of the smallest `{kind}` particles within one \
+                 step (c_r dt / I = {ratio:.3e} > 1 at dt = {dt:.3e} s): explicit integration then adds energy"
             ),
             format!(
                 "give a rolling_damping of at most {:.2e} for this pair, the tightest (1 is critical damping; 0.3 is \
@@ -216,9 +218,8 @@ fn check_dampers(
             format!("{file}: the pair {pair}"),
             format!(
                 "its liquid viscosity {viscosity} Pa s would stop the approach of the smallest `{kind}` particles \
-                 in {:.2} of a time step (dt = {dt:.3e} s) at the closest gap of the viscous force (1 % of R*): \
-                 explicit integration then adds energy",
-                1.0 / ratio
+                 within one step at the closest gap of the viscous force, 1 % of R* (c dt / m* = {ratio:.3e} > 1 at \
+                 dt = {dt:.3e} s): explicit integration then adds energy"
             ),
             format!(
                 "give moisture.viscosity at most {:.2e} Pa s for this pair, the tightest (water: 1e-3), or a smaller \
@@ -609,13 +610,23 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
         listing_reach: listing_reach(bridge_reach, max_radius, domain_min.abs().max(domain_max.abs()).max_element()),
         ..SimParams::default()
     };
+    let checkpoint_interval = case.time.checkpoint_interval.unwrap_or(10.0 * case.time.output_interval);
+    if checkpoint_interval < CHECKPOINT_STEPS_WARNED * dt {
+        warnings.push(format!(
+            "time.checkpoint_interval = {checkpoint_interval} s is {:.0} steps: every checkpoint writes the whole state \
+             and waits for the disk, which slows the run down; checkpoint every {CHECKPOINT_STEPS_WARNED} steps or \
+             more ({:.3e} s)",
+            (checkpoint_interval / dt).max(1.0),
+            CHECKPOINT_STEPS_WARNED * dt
+        ));
+    }
     let timing = Timing {
         dt,
         critical_time: critical,
         dt_reason: reason,
         end_time: case.time.end_time,
         output_interval: case.time.output_interval,
-        checkpoint_interval: case.time.checkpoint_interval.unwrap_or(10.0 * case.time.output_interval),
+        checkpoint_interval,
     };
     let neighbour_skin = case.numerics.neighbour_skin.unwrap_or(DEFAULT_SKIN_DIAMETERS * 2.0 * min_radius) as f32;
     Ok(World {

@@ -1,6 +1,6 @@
 //! Size distributions and the deterministic random numbers that sample them.
 
-use crate::case::SizeDistribution;
+use crate::case::{DiscreteSize, SizeDistribution};
 
 /// SplitMix64 (Steele, Lea & Flood 2014): small, fast, and reproducible across platforms, so a
 /// case gives the same particles on every machine and after a resume.
@@ -68,11 +68,12 @@ impl SizeDistribution {
         }
     }
 
+    /// The smallest diameter drawn (a discrete size of mass fraction 0 never is).
     pub fn min_diameter(&self) -> f64 {
         match self {
             SizeDistribution::Constant { diameter } => *diameter,
             SizeDistribution::Uniform { min, .. } | SizeDistribution::Normal { min, .. } => *min,
-            SizeDistribution::Discrete { sizes } => sizes.iter().map(|s| s.diameter).fold(f64::MAX, f64::min),
+            SizeDistribution::Discrete { sizes } => drawn(sizes).fold(f64::MAX, f64::min),
         }
     }
 
@@ -80,7 +81,7 @@ impl SizeDistribution {
         match self {
             SizeDistribution::Constant { diameter } => *diameter,
             SizeDistribution::Uniform { max, .. } | SizeDistribution::Normal { max, .. } => *max,
-            SizeDistribution::Discrete { sizes } => sizes.iter().map(|s| s.diameter).fold(0.0, f64::max),
+            SizeDistribution::Discrete { sizes } => drawn(sizes).fold(0.0, f64::max),
         }
     }
 
@@ -92,10 +93,14 @@ impl SizeDistribution {
     }
 }
 
+/// The diameters of a discrete distribution that are drawn: those of a positive mass fraction.
+fn drawn(sizes: &[DiscreteSize]) -> impl Iterator<Item = f64> + '_ {
+    sizes.iter().filter(|s| s.mass_fraction > 0.0).map(|s| s.diameter)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::case::DiscreteSize;
 
     #[test]
     fn discrete_sizes_follow_mass_fractions() {

@@ -108,7 +108,7 @@ pub fn load_stl(path: &Path, transform: &Transform) -> Result<StlTriangles, Inpu
         InputError::new(
             &file,
             format!("cannot read the STL file: {e}"),
-            "check the path; it is relative to the case file",
+            "check the path; it is relative to the case file's directory (on --resume: `case_dir` in the run's run.json)",
         )
     })?;
     if bytes.is_empty() {
