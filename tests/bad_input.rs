@@ -1698,8 +1698,26 @@ fn wall_and_fill_numbers_beyond_single_precision_are_refused() {
             json!({ "type": "normal", "mean": 0.05, "std_dev": 0.001, "min": 0.006, "max": 0.01 }),
         ),
         "field `particle_sets[0].size.mean`",
-        "0.05 m is outside [min, max] = [0.006, 0.01] m",
-        "give the mean of the clipped normal between min and max",
+        "0.05 m lies more than 3 standard deviations (0.001 m) outside [min, max] = [0.006, 0.01] m",
+        "give the mean and std_dev of the distribution that is cut to [min, max]",
+    );
+    // A sieved cut of a wider distribution: the mean 0.4 standard deviations below the range.
+    expect_accepted(
+        "normal_cut_above_its_mean",
+        with(
+            base_case(),
+            "/particle_sets/0/size",
+            json!({ "type": "normal", "mean": 0.008, "std_dev": 0.005, "min": 0.01, "max": 0.012 }),
+        ),
+    );
+    let roll = json!({ "type": "cylinder", "axis_start": [0.05, 0.0, 0.01], "axis_end": [0.05, 0.1, 0.01],
+        "radius": 0.01, "surface_speed": 1e37 });
+    expect_rejected(
+        "cylinder_turning_beyond_single_precision",
+        with(base_case(), "/walls/0/shape", roll),
+        "field `walls[0].shape.surface_speed`",
+        "1e39 is beyond single precision",
+        "over the radius: rad/s",
     );
 }
 
@@ -1859,7 +1877,7 @@ fn dashpots_faster_than_the_time_step_are_refused() {
     assert_message(
         &stderr,
         "the pair `glass`–`steel`",
-        "its rolling_damping η_r = 1000 would stop the spin of the smallest `beads` particles within one step",
+        "its rolling_damping η_r = 1000 would stop the relative spin of the smallest `beads` particles within one step",
         "give a rolling_damping of at most",
     );
     let most = number_after(&stderr, "give a rolling_damping of at most");

@@ -323,17 +323,16 @@ fn fills_and_inflows_leave_positions_overlapping_walls_empty() {
     let mut no_wall = case.clone();
     no_wall["walls"] = json!([]);
     let lattice = world(&no_wall).initial.position.clone();
-    let clear = lattice.iter().filter(|p| clearance(p.truncate()) >= p.w as f64).count();
+    // Touching to within the tolerance counts as clear (f32 rounding of a lattice laid out from a wall).
+    let touching = 1.0 - granflow::world::walls::TOUCHING_TOLERANCE as f64;
+    let clear = lattice.iter().filter(|p| clearance(p.truncate()) >= touching * p.w as f64).count();
     let w = world(&case);
     let placed = &w.initial.position;
     assert!(clear > 0 && clear < lattice.len(), "the plane should cross the fill: {clear} of {}", lattice.len());
     assert_eq!(placed.len(), clear, "the fill keeps exactly the positions clear of the plane");
-    assert!(placed.iter().all(|p| clearance(p.truncate()) >= p.w as f64));
-    let warning = format!(
-        "{} of the fill's {} positions overlap walls (the first `tilted`)",
-        lattice.len() - clear,
-        lattice.len()
-    );
+    assert!(placed.iter().all(|p| clearance(p.truncate()) >= touching * p.w as f64));
+    let warning =
+        format!("{} lattice sites overlap walls and stay empty (the first wall `tilted`)", lattice.len() - clear);
     assert!(w.warnings.iter().any(|m| m.contains(&warning)), "{:?}", w.warnings);
 
     let mut state = granflow::cpu::initial_state(&w);
@@ -343,6 +342,10 @@ fn fills_and_inflows_leave_positions_overlapping_walls_empty() {
     let inserted = state.take_inflow(&w, &present, &mut warnings);
     assert!(inserted.len() >= 50, "the inflow inserted {} particles", inserted.len());
     for (p, _) in &inserted {
-        assert!(clearance(p.position) >= p.radius as f64, "an inflow particle overlaps the plane: {:?}", p.position);
+        assert!(
+            clearance(p.position) >= touching * p.radius as f64,
+            "an inflow particle overlaps the plane: {:?}",
+            p.position
+        );
     }
 }

@@ -303,16 +303,21 @@ impl Checker<'_> {
                 if let SizeDistribution::Normal { mean, std_dev, .. } = size {
                     self.positive(&format!("{field}.mean"), *mean, "m")?;
                     self.non_negative(&format!("{field}.std_dev"), *std_dev)?;
-                    if !(min..=max).contains(&mean) {
+                    // A mean outside [min, max] is a sieved cut of a wider distribution; one so far
+                    // outside that draws almost never land inside is a unit slip.
+                    let outside = (min - mean).max(mean - max).max(0.0);
+                    if outside > 3.0 * std_dev {
                         return Err(self.fail(
                             &format!("{field}.mean"),
                             format!(
-                                "{} m is outside [min, max] = [{}, {}] m",
+                                "{} m lies more than 3 standard deviations ({} m) outside [min, max] = [{}, {}] m: \
+                                 almost no draw lands in the range",
                                 number(*mean),
+                                number(*std_dev),
                                 number(*min),
                                 number(*max)
                             ),
-                            "give the mean of the clipped normal between min and max (all in metres)",
+                            "give the mean and std_dev of the distribution that is cut to [min, max], in metres",
                         ));
                     }
                 }
@@ -686,8 +691,10 @@ pub fn validate(case: &Case, file: &str) -> Result<(), InputError> {
                 c.positive(&format!("{f}.shape.radius"), *radius, "m")?;
                 c.finite_vec(&format!("{f}.shape.axis_start"), axis_start)?;
                 c.finite_vec(&format!("{f}.shape.axis_end"), axis_end)?;
-                // The axis as the simulation holds it: between the f32 end points.
-                let axis = (0..3).map(|k| axis_end[k] as f32 - axis_start[k] as f32);
+                // The axis as the simulation holds it: between the f32 end points, about its origin.
+                let origin = crate::world::internal_origin(&case.domain);
+                let internal = |p: &Vec3, k: usize| (p[k] - origin[k]) as f32;
+                let axis = (0..3).map(|k| internal(axis_end, k) - internal(axis_start, k));
                 if axis.map(|d| d * d).sum::<f32>() < f32::MIN_POSITIVE {
                     return Err(c.fail(
                         &format!("{f}.shape.axis_end"),
@@ -703,6 +710,8 @@ pub fn validate(case: &Case, file: &str) -> Result<(), InputError> {
                 }
                 if let Some(speed) = surface_speed {
                     c.finite(&format!("{f}.shape.surface_speed"), *speed, "m/s")?;
+                    // The rate of turn it gives, which the simulation holds.
+                    c.finite(&format!("{f}.shape.surface_speed"), *speed / *radius, "m/s (over the radius: rad/s)")?;
                 }
             }
         }

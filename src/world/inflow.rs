@@ -276,7 +276,8 @@ pub fn feed(
             prog.shortfall_reported = true;
             warnings.push(format!(
                 "inflows[{index}] cannot reach its rate: at t = {time:.3} s it has inserted {:.1} % less than asked; \
-                 enlarge the region, raise the inflow velocity so particles clear it faster, or lower the rate",
+                 enlarge the region (or move it clear of walls, where no particle is placed), raise the inflow \
+                 velocity so particles clear it faster, or lower the rate",
                 shortfall * 100.0
             ));
         }
@@ -284,7 +285,9 @@ pub fn feed(
     out
 }
 
-/// Places `count` non-overlapping particles at random in a box (or as many as fit).
+/// Places `count` non-overlapping particles at random in a box (or as many as fit), none
+/// overlapping a wall.
+#[allow(clippy::too_many_arguments)]
 pub fn random_fill(
     kind: &ParticleKind,
     min: DVec3,
@@ -292,6 +295,7 @@ pub fn random_fill(
     count: usize,
     velocity: Vec3,
     seed: u64,
+    overlaps_wall: &dyn Fn(DVec3, f64) -> bool,
 ) -> Vec<NewParticle> {
     let mut rng = Rng::new(seed);
     let max_d = kind.size.max_diameter();
@@ -303,7 +307,7 @@ pub fn random_fill(
         let lo = min + DVec3::splat(r);
         let hi = (max - DVec3::splat(r)).max(lo);
         let p = DVec3::new(rng.range(lo.x, hi.x), rng.range(lo.y, hi.y), rng.range(lo.z, hi.z));
-        if overlap.overlaps(p, r) {
+        if overlap.overlaps(p, r) || overlaps_wall(p, r) {
             failures += 1;
             continue;
         }
@@ -315,7 +319,10 @@ pub fn random_fill(
 }
 
 /// Simple cubic lattice at `spacing` starting half a spacing inside `min`; `spacing` is at least
-/// the largest diameter (checked by the world set-up), so lattice particles never overlap.
+/// the largest diameter (checked by the world set-up), so lattice particles never overlap. Sites
+/// whose sphere would overlap a wall stay empty (their sizes are drawn all the same, so the other
+/// sites' sizes do not depend on the walls); `cap` counts the particles placed.
+#[allow(clippy::too_many_arguments)]
 pub fn lattice_fill(
     kind: &ParticleKind,
     min: DVec3,
@@ -324,6 +331,7 @@ pub fn lattice_fill(
     cap: Option<usize>,
     velocity: Vec3,
     seed: u64,
+    overlaps_wall: &dyn Fn(DVec3, f64) -> bool,
 ) -> Vec<NewParticle> {
     let mut rng = Rng::new(seed);
     let mut out = Vec::new();
@@ -339,7 +347,9 @@ pub fn lattice_fill(
                 }
                 let p = min + (DVec3::new(i as f64, j as f64, k as f64) + 0.5) * spacing;
                 let r = 0.5 * kind.size.sample(&mut rng);
-                out.push(kind.particle(p.as_vec3(), r as f32, velocity));
+                if !overlaps_wall(p, r) {
+                    out.push(kind.particle(p.as_vec3(), r as f32, velocity));
+                }
             }
         }
     }

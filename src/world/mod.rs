@@ -7,9 +7,11 @@ pub mod particles;
 pub mod sizes;
 pub mod walls;
 
-use crate::case::{Arrangement, Case, InflowRegion, InputError, NormalModel, TimeStep};
+use crate::case::{
+    Arrangement, Case, CylinderContact, InflowRegion, InputError, NormalModel, TimeStep, Wall, WallShape,
+};
 use crate::grid::GridSpec;
-use crate::layout::{BRIDGE_NONE, ContactSlot, MODEL_HERTZ, SimParams, WallContactSlot};
+use crate::layout::{BRIDGE_NONE, ContactParams, ContactSlot, MODEL_HERTZ, SimParams, WallContactSlot};
 use crate::physics::capillary::rupture_distance;
 use glam::{DVec3, Vec3};
 use inflow::{FeedRate, InflowShape, InflowSource};
@@ -145,17 +147,21 @@ const CHECKPOINT_STEPS_WARNED: f64 = 100.0;
 /// unit is wrong somewhere (a stiffness in N/mm, a density in g/cm³, a time in ms).
 const MAX_STEPS: f64 = 1e10;
 
-/// Refuses dampers faster than the time step: velocity Verlet integrates a dashpot of
+/// Refuses dashpots faster than the time step: velocity Verlet integrates a dashpot of
 /// coefficient c on a body of inertia m stably only while c dt / m < 2, and a dashpot that more
 /// than stops in one step the motion it damps (c dt / m > 1) already makes it oscillate. The step
 /// is chosen from the contact duration, which covers the normal and tangential dashpots but not
-/// two others: the rolling dashpot c_r = 2 η_r sqrt(I_r k_r) acting on a particle's spin (inertia
-/// 2/5 m r²), and the viscous bridge force 6π η R*² v / S at its closest gap S = 0.01 R*
-/// (`cpu::contacts::VISCOUS_MIN_SEPARATION`). Each is checked for the smallest particles of every
-/// kind against an equal sphere and against a wall, with the normal stiffness of a linear pair, or
-/// of a Hertz pair at 5 % overlap (where a run stops).
+/// two others: the rolling dashpot c_r = 2 η_r sqrt(I_r k_r), which damps the relative spin
+/// (inertia I_i I_j / (I_i + I_j) of the spins 2/5 m r², a particle's own against a wall), and the
+/// viscous bridge force 6π η R*² v / S at its closest gap S = 0.01 R*
+/// (`cpu::contacts::VISCOUS_MIN_SEPARATION`; at a wall the gap floor uses the wall contact's R*,
+/// the force the sphere's radius). Checked for the smallest particles of every set against the
+/// smallest and the largest of every set and against every wall, with the R* of that contact (a
+/// cylinder's curved one, `cpu::contacts::wall_contact_radius`) and the normal stiffness of a
+/// linear pair, or of a Hertz pair at 5 % overlap (where a run stops).
 fn check_dampers(
     kinds: &[ParticleKind],
+    walls: &[Wall],
     contacts: &ContactTables,
     names: (&[String], &[String]),
     dt: f64,
@@ -164,52 +170,96 @@ fn check_dampers(
     let (material_names, wall_material_names) = names;
     let (n_mat, n_wall) = (material_names.len(), wall_material_names.len());
     // The fastest of each dashpot: (c dt / inertia, the pair's value, particle set, pair).
-    type Fastest = Option<(f64, f64, String, String)>;
+    type Fastest = Option<(f64, f32, String, String)>;
     let (mut rolling, mut viscous): (Fastest, Fastest) = (None, None);
-    let keep_fastest = |fastest: &mut Fastest, ratio: f64, value: f64, kind: &str, pair: &dyn Fn() -> String| {
+    let keep_fastest = |fastest: &mut Fastest, ratio: f64, value: f32, kind: &str, pair: &dyn Fn() -> String| {
         if ratio > 1.0 && fastest.as_ref().is_none_or(|f| ratio > f.0) {
             *fastest = Some((ratio, value, kind.to_string(), pair()));
         }
     };
+    let harmonic = |a: f64, b: f64| a * b / (a + b);
     for kind in kinds {
-        let (r, m) = (kind.min_radius(), kind.mass(kind.min_radius()));
-        let spin_inertia = 0.4 * m * r * r;
+        let r = kind.min_radius();
+        let m = kind.mass(r);
         let mine = kind.material as usize;
-        // (pair, partner name, R*, m*, rolling inertia I_r): an equal sphere, or a wall.
-        let partners = (0..n_mat)
-            .map(|j| (&contacts.particle[mine * n_mat + j], &material_names[j], 0.5 * r, 0.5 * m, 0.7 * m * r * r))
-            .chain(
-                (0..n_wall)
-                    .map(|w| (&contacts.wall[mine * n_wall + w], &wall_material_names[w], r, m, 1.4 * m * r * r)),
-            );
-        for (pair, partner, r_eff, m_eff, rolling_inertia) in partners {
-            let name = || format!("`{}`–`{partner}`", material_names[mine]);
-            let stiffness = if pair.model == MODEL_HERTZ {
-                2.0 * pair.normal_stiffness as f64 * (r_eff * 0.05 * r).sqrt()
-            } else {
-                pair.normal_stiffness as f64
+        // A partner contact: its pair, name, R*, m*, rolling inertia I_r, spin inertia, and the radii
+        // of the viscous force and of its gap floor.
+        struct Partner<'p> {
+            pair: &'p ContactParams,
+            name: String,
+            r_eff: f64,
+            m_eff: f64,
+            rolling_inertia: f64,
+            spin_inertia: f64,
+            viscous_radius: f64,
+            floor_radius: f64,
+        }
+        let lever = |m: f64, r: f64| 0.4 * m * r * r + m * r * r;
+        let spheres = kinds.iter().flat_map(|other| {
+            [other.min_radius(), 0.5 * other.size.max_diameter()].map(|r_j| {
+                let m_j = other.mass(r_j);
+                let r_eff = harmonic(r, r_j);
+                Partner {
+                    pair: &contacts.particle[mine * n_mat + other.material as usize],
+                    name: material_names[other.material as usize].clone(),
+                    r_eff,
+                    m_eff: harmonic(m, m_j),
+                    rolling_inertia: harmonic(lever(m, r), lever(m_j, r_j)),
+                    spin_inertia: harmonic(0.4 * m * r * r, 0.4 * m_j * r_j * r_j),
+                    viscous_radius: r_eff,
+                    floor_radius: r_eff,
+                }
+            })
+        });
+        let walls = walls.iter().map(|wall| {
+            let w = wall_material_names.iter().position(|n| *n == wall.material).expect("validated wall material");
+            // Johnson's equivalent radius of a sphere on a cylinder (`wall_contact_radius`).
+            let r_eff = match wall.shape {
+                WallShape::Cylinder { radius: c, contact: CylinderContact::Inside, .. } => r * (c / (c - r)).sqrt(),
+                WallShape::Cylinder { radius: c, .. } => r * (c / (c + r)).sqrt(),
+                _ => r,
             };
-            let (mu_r, eta_r) = (pair.rolling_friction as f64, pair.rolling_damping as f64);
-            let rolling_stiffness = 2.25 * stiffness * (mu_r * r_eff).powi(2);
-            let ratio = 2.0 * eta_r * (rolling_inertia * rolling_stiffness).sqrt() * dt / spin_inertia;
-            keep_fastest(&mut rolling, ratio, eta_r, &kind.name, &name);
-            let viscosity = if pair.bridge_law == BRIDGE_NONE { 0.0 } else { pair.liquid_viscosity as f64 };
-            let closest = crate::cpu::contacts::VISCOUS_MIN_SEPARATION as f64 * r_eff;
-            let ratio = 6.0 * std::f64::consts::PI * viscosity * r_eff * r_eff / closest * dt / m_eff;
-            keep_fastest(&mut viscous, ratio, viscosity, &kind.name, &name);
+            Partner {
+                pair: &contacts.wall[mine * n_wall + w],
+                name: wall_material_names[w].clone(),
+                r_eff,
+                m_eff: m,
+                rolling_inertia: lever(m, r),
+                spin_inertia: 0.4 * m * r * r,
+                viscous_radius: r,
+                floor_radius: r_eff,
+            }
+        });
+        for p in spheres.chain(walls) {
+            let pair = || format!("`{}`–`{}`", material_names[mine], p.name);
+            let stiffness = if p.pair.model == MODEL_HERTZ {
+                2.0 * p.pair.normal_stiffness as f64 * (p.r_eff * 0.05 * r).sqrt()
+            } else {
+                p.pair.normal_stiffness as f64
+            };
+            let rolling_stiffness = 2.25 * stiffness * (p.pair.rolling_friction as f64 * p.r_eff).powi(2);
+            let c_r = 2.0 * p.pair.rolling_damping as f64 * (p.rolling_inertia * rolling_stiffness).sqrt();
+            keep_fastest(&mut rolling, c_r * dt / p.spin_inertia, p.pair.rolling_damping, &kind.name, &pair);
+            if p.pair.bridge_law != BRIDGE_NONE {
+                let closest = crate::cpu::contacts::VISCOUS_MIN_SEPARATION as f64 * p.floor_radius;
+                let c =
+                    6.0 * std::f64::consts::PI * p.pair.liquid_viscosity as f64 * p.viscous_radius.powi(2) / closest;
+                keep_fastest(&mut viscous, c * dt / p.m_eff, p.pair.liquid_viscosity, &kind.name, &pair);
+            }
         }
     }
     if let Some((ratio, eta_r, kind, pair)) = rolling {
         return Err(InputError::new(
             format!("{file}: the pair {pair}"),
             format!(
-                "its rolling_damping η_r = {eta_r} would stop the spin of the smallest `{kind}` particles within one \
-                 step (c_r dt / I = {ratio:.3e} > 1 at dt = {dt:.3e} s): explicit integration then adds energy"
+                "its rolling_damping η_r = {eta_r} would stop the relative spin of the smallest `{kind}` particles \
+                 within one step (c_r dt / I = {ratio:.3e} > 1 at dt = {dt:.3e} s): explicit integration then adds \
+                 energy"
             ),
             format!(
                 "give a rolling_damping of at most {:.2e} for this pair, the tightest (1 is critical damping; 0.3 is \
                  usual), or a smaller time step",
-                floor_significant(eta_r / ratio, 3)
+                floor_significant(eta_r as f64 / ratio, 3)
             ),
         ));
     }
@@ -224,7 +274,7 @@ fn check_dampers(
             format!(
                 "give moisture.viscosity at most {:.2e} Pa s for this pair, the tightest (water: 1e-3), or a smaller \
                  time step",
-                floor_significant(viscosity / ratio, 3)
+                floor_significant(viscosity as f64 / ratio, 3)
             ),
         ));
     }
@@ -373,7 +423,7 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
         }
     };
     check_step_count(&case, dt, file)?;
-    check_dampers(&kinds, &contacts, (&material_names, &wall_material_names), dt, file)?;
+    check_dampers(&kinds, &case.walls, &contacts, (&material_names, &wall_material_names), dt, file)?;
     for (i, inflow) in case.inflows.iter().enumerate() {
         if inflow.start >= case.time.end_time {
             warnings.push(format!(
@@ -503,6 +553,17 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
         if let Some(fill) = &set.fill {
             let (lo, hi) = (DVec3::from(fill.min), DVec3::from(fill.max));
             let v = fill.velocity.map_or(Vec3::ZERO, |v| DVec3::from(v).as_vec3());
+            // A fill may enclose walls (a box around a bin): its sites that overlap one stay empty.
+            let skipped = std::cell::Cell::new(0usize);
+            let first_wall = std::cell::Cell::new(None);
+            let overlaps_wall = |p: DVec3, r: f64| match wall_set.overlapped_by(&grid, p.as_vec3(), r as f32) {
+                Some(wall) => {
+                    skipped.set(skipped.get() + 1);
+                    first_wall.set(first_wall.get().or(Some(wall)));
+                    true
+                }
+                None => false,
+            };
             let placed = match fill.arrangement {
                 Arrangement::Lattice => {
                     let spacing = fill.spacing.unwrap_or(1.1 * kind.size.max_diameter());
@@ -516,30 +577,22 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
                             "use a spacing of at least the largest diameter (1.1 × is the default)",
                         ));
                     }
-                    inflow::lattice_fill(kind, lo, hi, spacing, fill.count, v, fill.seed)
+                    inflow::lattice_fill(kind, lo, hi, spacing, fill.count, v, fill.seed, &overlaps_wall)
                 }
-                Arrangement::Random => inflow::random_fill(kind, lo, hi, fill.count.unwrap_or(0), v, fill.seed),
+                Arrangement::Random => {
+                    inflow::random_fill(kind, lo, hi, fill.count.unwrap_or(0), v, fill.seed, &overlaps_wall)
+                }
             };
-            // A fill may enclose walls (a box around a bin): its positions that overlap one stay empty.
-            let generated = placed.len();
-            let mut first_wall = None;
-            let placed: Vec<NewParticle> = placed
-                .into_iter()
-                .filter(|p| match wall_set.overlapped_by(&grid, p.position, p.radius) {
-                    Some(wall) => {
-                        first_wall.get_or_insert(wall);
-                        false
+            if let Some(wall) = first_wall.get() {
+                let what = match fill.arrangement {
+                    Arrangement::Lattice => format!("{} lattice sites overlap walls and stay empty", skipped.get()),
+                    Arrangement::Random => {
+                        format!("{} random positions overlapped walls and were drawn again", skipped.get())
                     }
-                    None => true,
-                })
-                .collect();
-            if let Some(wall) = first_wall {
+                };
                 warnings.push(format!(
-                    "particle set `{}`: {} of the fill's {generated} positions overlap walls (the first `{}`) and are \
-                     left empty",
-                    set.name,
-                    generated - placed.len(),
-                    geometry.walls[wall as usize].name
+                    "particle set `{}`: {what} (the first wall `{}`)",
+                    set.name, geometry.walls[wall as usize].name
                 ));
             }
             if placed.is_empty() {
@@ -613,9 +666,10 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
     let checkpoint_interval = case.time.checkpoint_interval.unwrap_or(10.0 * case.time.output_interval);
     if checkpoint_interval < CHECKPOINT_STEPS_WARNED * dt {
         warnings.push(format!(
-            "time.checkpoint_interval = {checkpoint_interval} s is {:.0} steps: every checkpoint writes the whole state \
+            "time.checkpoint_interval = {checkpoint_interval} s{} is {:.0} steps: every checkpoint writes the whole state \
              and waits for the disk, which slows the run down; checkpoint every {CHECKPOINT_STEPS_WARNED} steps or \
              more ({:.3e} s)",
+            if case.time.checkpoint_interval.is_none() { " (its default, 10 × output_interval)" } else { "" },
             (checkpoint_interval / dt).max(1.0),
             CHECKPOINT_STEPS_WARNED * dt
         ));

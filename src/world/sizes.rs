@@ -63,7 +63,8 @@ impl SizeDistribution {
                     }
                     pick -= w;
                 }
-                sizes.last().map(|s| s.diameter).unwrap_or(0.0)
+                // Rounding left `pick` past the last weight: the last size that is drawn at all.
+                drawn(sizes).last().unwrap_or(0.0)
             }
         }
     }

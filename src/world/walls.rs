@@ -24,17 +24,22 @@ pub struct WallSet {
     pub meshes: Vec<WallMesh>,
 }
 
+/// Relative overlap below which a placed sphere counts as touching a wall, not overlapping it.
+pub const TOUCHING_TOLERANCE: f32 = 1e-5;
+
 impl WallSet {
     /// The wall (index) of the first primitive that a sphere of `radius` at `p` overlaps (its
     /// centre nearer the surface than the radius), with `grid` the binning grid of `wall_cells`
     /// and `radius` within the reach it was binned for: fills and inflows place no particle there.
+    /// A sphere just touching (a lattice laid out from a wall, to within f32 rounding of the
+    /// distance) does not count.
     pub fn overlapped_by(&self, grid: &GridSpec, p: Vec3, radius: f32) -> Option<u32> {
         let cell = grid.cell_index(p);
         self.wall_cells
             .cell(cell)
             .iter()
             .map(|&i| &self.primitives[i as usize])
-            .find(|prim| surface_distance(prim, p) < radius)
+            .find(|prim| surface_distance(prim, p) < radius * (1.0 - TOUCHING_TOLERANCE))
             .map(|prim| prim.wall)
     }
 }
@@ -204,7 +209,6 @@ fn read_binary_stl(bytes: &[u8], file: &str) -> Result<Vec<[[f32; 3]; 3]>, Input
         .collect())
 }
 
-/// ASCII STL through `stl_io`, which wants "solid " with a space on the first line.
 /// The file as `read_ascii_stl` reads it: without a UTF-8 byte-order mark and leading white
 /// space, in lower case (keywords and exponents; a name's non-ASCII bytes are kept).
 fn ascii_stl_text(bytes: &[u8]) -> Vec<u8> {
@@ -213,7 +217,8 @@ fn ascii_stl_text(bytes: &[u8]) -> Vec<u8> {
     text[start..].to_ascii_lowercase()
 }
 
-/// An ASCII STL (`ascii_stl_text`).
+/// ASCII STL (`ascii_stl_text`) through `stl_io`, which wants "solid " with a space on the first
+/// line.
 fn read_ascii_stl(mut bytes: Vec<u8>, file: &str) -> Result<Vec<[[f32; 3]; 3]>, InputError> {
     if !bytes.starts_with(b"solid ") {
         bytes.splice(5..5, *b" ");
