@@ -334,6 +334,16 @@ fn fills_and_inflows_leave_positions_overlapping_walls_empty() {
     let warning =
         format!("{} lattice sites overlap walls and stay empty (the first wall `tilted`)", lattice.len() - clear);
     assert!(w.warnings.iter().any(|m| m.contains(&warning)), "{:?}", w.warnings);
+    // A count counts the particles placed: the lattice keeps filling past the empty sites, and a
+    // random fill draws again, to the count asked.
+    for (arrangement, count) in [("lattice", clear), ("random", clear / 2)] {
+        let mut counted = case.clone();
+        counted["particle_sets"][0]["fill"]["arrangement"] = json!(arrangement);
+        counted["particle_sets"][0]["fill"]["count"] = json!(count);
+        let placed = world(&counted).initial.position.clone();
+        assert_eq!(placed.len(), count, "{arrangement} fill");
+        assert!(placed.iter().all(|p| clearance(p.truncate()) >= touching * p.w as f64), "{arrangement} fill");
+    }
 
     let mut state = granflow::cpu::initial_state(&w);
     state.time = 0.005;
