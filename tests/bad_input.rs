@@ -867,6 +867,22 @@ fn inflow_face_in_millimetres_or_outside_the_domain() {
         "the face, from (0.03, 0.03, 0.15) to (0.07, 0.07, 0.15) m, is not inside the domain, (0, 0, 0) to (0.1, 0.1, 0.1) m",
         "move the face with inflows[0].region.transform.translation",
     );
+    // A face 2 mm below the domain's top whose normal (counter-clockwise seen from +z) points up:
+    // the beads would start 3 mm above the domain, and used to be counted inserted and gone at
+    // once. Reversed, it faces down and is accepted.
+    let s = Scratch::new("inflow_face_facing_out_of_the_domain");
+    let up = face(1.0, 0.098);
+    s.write("face.stl", &ascii_stl("solid face", &up));
+    let stderr = rejected_in(&s, &with(base_case(), "/inflows", inflow(1.0)));
+    assert_message(
+        &stderr,
+        "face.stl (inflows[0].region.file)",
+        "particles start one radius off the face along its normal (0.000, 0.000, 1.000)",
+        "reverse the face's vertex order",
+    );
+    let down: Vec<Triangle> = up.iter().map(|&[a, b, c]| [a, c, b]).collect();
+    s.write("face.stl", &ascii_stl("solid face", &down));
+    accepted_in(&s, &with(base_case(), "/inflows", inflow(1.0)));
 }
 
 /// An STL exported in plant coordinates is rounded in the file (f32): at 10 km from its origin a
@@ -1763,6 +1779,8 @@ fn resume_refuses_a_case_whose_materials_or_inflows_changed() {
     );
     let (code, stderr) = resume_with(&with(saved, "/materials/glass/friction", json!(0.5)));
     assert_eq!(code, Some(0), "{stderr}");
+    let log = std::fs::read_to_string(out.join("log.txt")).unwrap();
+    assert!(log.contains("resumed from the checkpoint at t = 0.001993 s (step 124)"), "{log}");
 }
 
 /// A run that fails before its first checkpoint (here: a wall mesh file that cannot be written,
@@ -1917,4 +1935,15 @@ fn unused_sizes_and_frequent_checkpoints() {
     assert!(stdout.contains("time.checkpoint_interval = 0.000000001 s is 1 steps"), "{stdout}");
     assert!(stdout.contains("checkpoint every 100 steps or more"), "{stdout}");
     assert!(!expect_accepted("checkpoint_default", base_case()).contains("checkpoint_interval"));
+}
+
+/// A time step so short that f32 velocities cannot resolve a half kick of gravity at chute speeds
+/// is warned about with the bound ulp(5 m/s) / (g dt): 4.768e-7 / (9.81 × 2e-7) = 24.3 %. One
+/// bead falling at that step ran 1.3 % slow after 0.1 s. The base case's step gets no warning.
+#[test]
+fn a_time_step_too_short_for_f32_velocities_is_warned_about() {
+    let stdout = expect_accepted("time_step_2e-7", with(base_case(), "/time/time_step", json!(2e-7)));
+    assert!(stdout.contains("dt = 2.000e-7 s is short for f32 velocities"), "{stdout}");
+    assert!(stdout.contains("is rounded by up to 24.3 % of itself"), "{stdout}");
+    assert!(!expect_accepted("time_step_auto", base_case()).contains("f32 velocities"));
 }

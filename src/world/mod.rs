@@ -140,6 +140,29 @@ impl World {
     }
 }
 
+/// Velocities are f32 (`layout`): a half kick g dt/2 is added to a velocity with the rounding of
+/// that velocity's last place, at most half of it each kick and the same way each kick while the
+/// velocity stays in one binade, so free fall can gain gravity with a relative error of up to
+/// ulp(v) / (g dt). Warned about where that reaches `VELOCITY_KICK_ERROR_WARNED` at 5 m/s, a
+/// chute's speed (one bead falling at dt = 2e-7 s ran 1.3 % slow after 0.1 s; physics.md §8).
+fn velocity_resolution_warning(gravity: f64, dt: f64) -> Option<String> {
+    const SPEED: f32 = 5.0;
+    let ulp = (SPEED.next_up() - SPEED) as f64;
+    let error = ulp / (gravity * dt);
+    (gravity > 0.0 && error > VELOCITY_KICK_ERROR_WARNED).then(|| {
+        format!(
+            "dt = {dt:.3e} s is short for f32 velocities: at {SPEED} m/s a half kick of gravity, g dt/2 = {:.3e} m/s, \
+             is rounded by up to {:.1} % of itself, and free fall can run fast or slow by as much (a longer \
+             time_step, where the contacts allow one, resolves it better)",
+            0.5 * gravity * dt,
+            100.0 * error
+        )
+    })
+}
+
+/// See `velocity_resolution_warning`.
+const VELOCITY_KICK_ERROR_WARNED: f64 = 0.02;
+
 /// Checkpoints closer than this many steps are warned about (each writes and syncs the state).
 const CHECKPOINT_STEPS_WARNED: f64 = 100.0;
 
@@ -423,6 +446,9 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
         }
     };
     check_step_count(&case, dt, file)?;
+    if let Some(warning) = velocity_resolution_warning(DVec3::from(case.time.gravity).length(), dt) {
+        warnings.push(warning);
+    }
     check_dampers(&kinds, &case.walls, &contacts, (&material_names, &wall_material_names), dt, file)?;
     for (i, inflow) in case.inflows.iter().enumerate() {
         if inflow.start >= case.time.end_time {
@@ -513,6 +539,21 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
                             "move the face with {field}.transform.translation (and set its scale to 0.001 if the STL \
                              is in mm), or enlarge the domain"
                         ),
+                    ));
+                }
+                // Particles start one radius off the face along its normal: inside the domain.
+                let offset = normal * 0.5 * kinds[kind].size.max_diameter();
+                let (lo, hi) = (lo.as_dvec3() + offset, hi.as_dvec3() + offset);
+                if lo.cmplt(domain_min).any() || hi.cmpgt(domain_max).any() {
+                    return Err(InputError::new(
+                        format!("{} ({field}.file)", case_dir.join(stl).display()),
+                        format!(
+                            "particles start one radius off the face along its normal ({:.3}, {:.3}, {:.3}), from \
+                             the vertex order by the right-hand rule, and there they are outside the domain",
+                            normal.x, normal.y, normal.z
+                        ),
+                        "reverse the face's vertex order if its normal points out of the domain, or move the face \
+                         a particle radius inside the domain",
                     ));
                 }
                 let mut cumulative_area = Vec::with_capacity(triangles.len());
