@@ -1706,26 +1706,19 @@ fn wall_and_fill_numbers_beyond_single_precision_are_refused() {
         "give a name of at most 100 characters",
     );
     expect_accepted("wall_name_of_100_characters", with(base_case(), "/walls/0/name", json!("w".repeat(100))));
+    let normal = |mean: f64, std_dev: f64, min: f64, max: f64| {
+        let size = json!({ "type": "normal", "mean": mean, "std_dev": std_dev, "min": min, "max": max });
+        with(base_case(), "/particle_sets/0/size", size)
+    };
     expect_rejected(
         "normal_mean_outside_its_clipping",
-        with(
-            base_case(),
-            "/particle_sets/0/size",
-            json!({ "type": "normal", "mean": 0.05, "std_dev": 0.001, "min": 0.006, "max": 0.01 }),
-        ),
+        normal(0.05, 0.001, 0.006, 0.01),
         "field `particle_sets[0].size.mean`",
         "0.05 m lies more than 3 standard deviations (0.001 m) outside [min, max] = [0.006, 0.01] m",
         "give the mean and std_dev of the distribution that is cut to [min, max]",
     );
     // A sieved cut of a wider distribution: the mean 0.4 standard deviations below the range.
-    expect_accepted(
-        "normal_cut_above_its_mean",
-        with(
-            base_case(),
-            "/particle_sets/0/size",
-            json!({ "type": "normal", "mean": 0.008, "std_dev": 0.005, "min": 0.01, "max": 0.012 }),
-        ),
-    );
+    expect_accepted("normal_cut_above_its_mean", normal(0.008, 0.005, 0.01, 0.012));
     let roll = json!({ "type": "cylinder", "axis_start": [0.05, 0.0, 0.01], "axis_end": [0.05, 0.1, 0.01],
         "radius": 0.01, "surface_speed": 1e37 });
     expect_rejected(
