@@ -142,9 +142,17 @@ pub fn choose_stepper(world: Arc<World>, state: SimState, opts: &RunOptions) -> 
 }
 
 fn time_series_header(world: &World) -> Vec<String> {
-    let mut h: Vec<String> = ["time_s", "particles_present", "particles_inserted", "particles_out", "mass_out_kg"]
-        .map(String::from)
-        .to_vec();
+    let mut h: Vec<String> = [
+        "time_s",
+        "particles_present",
+        "particles_inserted",
+        "particles_out",
+        "mass_out_kg",
+        "mass_present_kg",
+        "mass_inserted_kg",
+    ]
+    .map(String::from)
+    .to_vec();
     for face in Outflow::FACES {
         h.push(format!("particles_out_{face}"));
         h.push(format!("mass_out_{face}_kg"));
@@ -529,6 +537,8 @@ fn drive(
             s.inserted_count as f64,
             s.outflow.total_count() as f64,
             s.outflow.total_mass(),
+            s.particles.total_mass(),
+            s.inserted_mass,
         ];
         for face in 0..6 {
             row.extend([s.outflow.count[face] as f64, s.outflow.mass[face]]);

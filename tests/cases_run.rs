@@ -64,7 +64,7 @@ fn inflow_rate_outflow_and_outputs() {
         granflow(&["run", case.to_str().unwrap(), "--out", out.to_str().unwrap(), "--backend", "cpu"]);
     assert!(ok, "{stderr}");
     assert!(stdout.contains("done:"));
-    // Columns: time, present, inserted, out, mass_out.
+    // Columns: time, present, inserted, out, mass_out, mass_present, mass_inserted.
     let row = last_row(&out.join("timeseries.csv"));
     let mass = 3000.0 * std::f64::consts::PI / 6.0 * 0.006f64.powi(3);
     let inserted_mass = row[2] * mass;
@@ -72,6 +72,15 @@ fn inflow_rate_outflow_and_outputs() {
     assert!((inserted_mass - 0.04).abs() <= mass * 1.0001, "inserted {inserted_mass} kg");
     assert_eq!(row[1] + row[3], row[2], "present + out = inserted");
     assert!((row[4] - row[3] * mass).abs() < 1e-9 * row[2].max(1.0), "mass out = count out × particle mass");
+    // The mass balance from the time series alone, on every row (the beads' f32 masses summed in
+    // f64 in different orders: 1e-12 relative).
+    let table = columns(&out.join("timeseries.csv"));
+    let (present, out_mass, inserted) = (&table["mass_present_kg"], &table["mass_out_kg"], &table["mass_inserted_kg"]);
+    assert_eq!(present[0], 0.0, "no fill");
+    for (k, ((p, o), i)) in present.iter().zip(out_mass).zip(inserted).enumerate() {
+        assert!((p + o - i).abs() <= 1e-12 * i.max(1e-9), "row {k}: present {p} + out {o} kg against inserted {i} kg");
+        assert!((i - table["particles_inserted"][k] * mass).abs() <= 1e-6 * i.max(1e-9), "row {k}: inserted {i} kg");
+    }
     assert!(row[3] > 0.5 * row[2], "most beads leave the domain by t = 0.5 s: {} of {}", row[3], row[2]);
     // By exit face: the counts add up to the total and each face's mass is its count of beads.
     // They slide off the plate and fall through the floor; a rebound (e = 0.4 from about 1.7 m/s)
