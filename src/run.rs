@@ -483,8 +483,8 @@ fn drive(
     }
     log.line(&format!("backend: {}", stepper.describe()));
     log.line(&format!("dt = {:.4e} s ({})", world.timing.dt, world.timing.dt_reason));
-    if stepper.state().step > 0 {
-        let state = stepper.state();
+    let state = stepper.state();
+    if state.step > 0 {
         log.line(&format!("resumed from the checkpoint at t = {:.6} s (step {})", state.time, state.step));
     }
     for w in &world.warnings {

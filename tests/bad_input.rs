@@ -1875,6 +1875,19 @@ fn long_arrays_repeated_names_and_other_encodings_are_named() {
 /// at 0.3, a viscosity of 10⁴ Pa s "dissipated" 10⁷ times the energy there was, both with exit 0.
 #[test]
 fn dashpots_faster_than_the_time_step_are_refused() {
+    // Far beyond the limit: refused with the message; the largest value advised (`lowest`
+    // < it < `far`) is accepted, 1.3 times it refused.
+    let limit_is_the_largest_accepted =
+        |name: &str, case: &dyn Fn(f64) -> Value, far: f64, lowest: f64, message: [&str; 3]| {
+            let [pair, problem, fix] = message;
+            let s = Scratch::new(&format!("{name}_far_too_high"));
+            let stderr = rejected_in(&s, &case(far));
+            assert_message(&stderr, pair, problem, fix);
+            let most = number_after(&stderr, fix);
+            assert!(most > lowest && most < far, "{stderr}");
+            expect_accepted(&format!("{name}_at_its_limit"), case(most));
+            expect_rejected(&format!("{name}_beyond_its_limit"), case(1.3 * most), "the pair", name, "at most");
+        };
     let rolling = |eta: f64| {
         let mut case = base_case();
         for material in ["/materials/glass", "/wall_materials/steel"] {
@@ -1883,35 +1896,32 @@ fn dashpots_faster_than_the_time_step_are_refused() {
         }
         case
     };
-    let s = Scratch::new("rolling_damping_far_too_high");
-    let stderr = rejected_in(&s, &rolling(1000.0));
-    assert_message(
-        &stderr,
-        "the pair `glass`–`steel`",
-        "its rolling_damping η_r = 1000 would stop the relative spin of the smallest `beads` particles within one step",
-        "give a rolling_damping of at most",
+    limit_is_the_largest_accepted(
+        "rolling_damping",
+        &rolling,
+        1000.0,
+        0.3,
+        [
+            "the pair `glass`–`steel`",
+            "its rolling_damping η_r = 1000 would stop the relative spin of the smallest `beads` particles within one step",
+            "give a rolling_damping of at most",
+        ],
     );
-    let most = number_after(&stderr, "give a rolling_damping of at most");
-    assert!(most > 0.3 && most < 1000.0, "{stderr}");
-    expect_accepted("rolling_damping_at_its_limit", rolling(most));
-    expect_rejected("rolling_damping_beyond_its_limit", rolling(1.3 * most), "the pair", "rolling_damping", "at most");
-
     let viscous = |viscosity: f64| {
         let moisture = json!({ "water_content_wt_pct": 1.0, "viscosity": viscosity });
         with(base_case(), "/materials/glass/moisture", moisture)
     };
-    let s = Scratch::new("viscosity_far_too_high");
-    let stderr = rejected_in(&s, &viscous(1e4));
-    assert_message(
-        &stderr,
-        "the pair `glass`–`glass`",
-        "its liquid viscosity 10000 Pa s would stop the approach of the smallest `beads` particles within one step",
-        "give moisture.viscosity at most",
+    limit_is_the_largest_accepted(
+        "viscosity",
+        &viscous,
+        1e4,
+        1e-3,
+        [
+            "the pair `glass`–`glass`",
+            "its liquid viscosity 10000 Pa s would stop the approach of the smallest `beads` particles within one step",
+            "give moisture.viscosity at most",
+        ],
     );
-    let most = number_after(&stderr, "give moisture.viscosity at most");
-    assert!(most > 1e-3 && most < 1e4, "{stderr}");
-    expect_accepted("viscosity_at_its_limit", viscous(most));
-    expect_rejected("viscosity_beyond_its_limit", viscous(1.3 * most), "the pair", "liquid viscosity", "at most");
 }
 
 /// A discrete size of mass fraction 0 is never drawn, so it neither sizes the boxes nor the grid

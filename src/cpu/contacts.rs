@@ -276,7 +276,7 @@ pub const MAX_WALL_CANDIDATES: usize = 16;
 /// the elliptical Hertz contact, the geometric mean of the relative radii of curvature across the
 /// axis, r R_c / (R_c ± r) (outside: +, inside: -, the concave surface conforms), and along it, r:
 /// R* = r sqrt(R_c / (R_c ± r)) (Johnson 1985, section 4.2).
-fn wall_contact_radius(prim: &WallPrimitive, radius: f32) -> f32 {
+pub(crate) fn wall_contact_radius(prim: &WallPrimitive, radius: f32) -> f32 {
     if prim.kind == PRIMITIVE_CYLINDER {
         let cylinder = prim.c[0];
         let inside = prim.c[1] > 0.5;

@@ -7,11 +7,9 @@ pub mod particles;
 pub mod sizes;
 pub mod walls;
 
-use crate::case::{
-    Arrangement, Case, CylinderContact, InflowRegion, InputError, NormalModel, TimeStep, Wall, WallShape,
-};
+use crate::case::{Arrangement, Case, InflowRegion, InputError, NormalModel, TimeStep};
 use crate::grid::GridSpec;
-use crate::layout::{BRIDGE_NONE, ContactParams, ContactSlot, MODEL_HERTZ, SimParams, WallContactSlot};
+use crate::layout::{BRIDGE_NONE, ContactParams, ContactSlot, MODEL_HERTZ, SimParams, WallContactSlot, WallPrimitive};
 use crate::physics::capillary::rupture_distance;
 use glam::{DVec3, Vec3};
 use inflow::{FeedRate, InflowShape, InflowSource};
@@ -179,12 +177,12 @@ const MAX_STEPS: f64 = 1e10;
 /// viscous bridge force 6π η R*² v / S at its closest gap S = 0.01 R*
 /// (`cpu::contacts::VISCOUS_MIN_SEPARATION`; at a wall the gap floor uses the wall contact's R*,
 /// the force the sphere's radius). Checked for the smallest particles of every set against the
-/// smallest and the largest of every set and against every wall, with the R* of that contact (a
-/// cylinder's curved one, `cpu::contacts::wall_contact_radius`) and the normal stiffness of a
+/// smallest and the largest of every set and against every wall primitive, with the R* of that
+/// contact (a cylinder's curved one, `cpu::contacts::wall_contact_radius`) and the normal stiffness of a
 /// linear pair, or of a Hertz pair at 5 % overlap (where a run stops).
 fn check_dampers(
     kinds: &[ParticleKind],
-    walls: &[Wall],
+    primitives: &[WallPrimitive],
     contacts: &ContactTables,
     names: (&[String], &[String]),
     dt: f64,
@@ -209,7 +207,7 @@ fn check_dampers(
         // of the viscous force and of its gap floor.
         struct Partner<'p> {
             pair: &'p ContactParams,
-            name: String,
+            name: &'p str,
             r_eff: f64,
             m_eff: f64,
             rolling_inertia: f64,
@@ -217,38 +215,36 @@ fn check_dampers(
             viscous_radius: f64,
             floor_radius: f64,
         }
-        let lever = |m: f64, r: f64| 0.4 * m * r * r + m * r * r;
+        // Spin about the centre, and rolling about the contact point (`cpu::contacts`).
+        let spin = |m: f64, r: f64| 0.4 * m * r * r;
+        let lever = |m: f64, r: f64| spin(m, r) + m * r * r;
         let spheres = kinds.iter().flat_map(|other| {
             [other.min_radius(), 0.5 * other.size.max_diameter()].map(|r_j| {
                 let m_j = other.mass(r_j);
                 let r_eff = harmonic(r, r_j);
                 Partner {
                     pair: &contacts.particle[mine * n_mat + other.material as usize],
-                    name: material_names[other.material as usize].clone(),
+                    name: &material_names[other.material as usize],
                     r_eff,
                     m_eff: harmonic(m, m_j),
                     rolling_inertia: harmonic(lever(m, r), lever(m_j, r_j)),
-                    spin_inertia: harmonic(0.4 * m * r * r, 0.4 * m_j * r_j * r_j),
+                    spin_inertia: harmonic(spin(m, r), spin(m_j, r_j)),
                     viscous_radius: r_eff,
                     floor_radius: r_eff,
                 }
             })
         });
-        let walls = walls.iter().map(|wall| {
-            let w = wall_material_names.iter().position(|n| *n == wall.material).expect("validated wall material");
-            // Johnson's equivalent radius of a sphere on a cylinder (`wall_contact_radius`).
-            let r_eff = match wall.shape {
-                WallShape::Cylinder { radius: c, contact: CylinderContact::Inside, .. } => r * (c / (c - r)).sqrt(),
-                WallShape::Cylinder { radius: c, .. } => r * (c / (c + r)).sqrt(),
-                _ => r,
-            };
+        let walls = primitives.iter().map(|prim| {
+            let w = prim.material as usize;
+            // As a factor on r, which is exactly 1 for a plane or triangle.
+            let r_eff = r * (crate::cpu::contacts::wall_contact_radius(prim, r as f32) / r as f32) as f64;
             Partner {
                 pair: &contacts.wall[mine * n_wall + w],
-                name: wall_material_names[w].clone(),
+                name: &wall_material_names[w],
                 r_eff,
                 m_eff: m,
                 rolling_inertia: lever(m, r),
-                spin_inertia: 0.4 * m * r * r,
+                spin_inertia: spin(m, r),
                 viscous_radius: r,
                 floor_radius: r_eff,
             }
@@ -449,7 +445,6 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
     if let Some(warning) = velocity_resolution_warning(DVec3::from(case.time.gravity).length(), dt) {
         warnings.push(warning);
     }
-    check_dampers(&kinds, &case.walls, &contacts, (&material_names, &wall_material_names), dt, file)?;
     for (i, inflow) in case.inflows.iter().enumerate() {
         if inflow.start >= case.time.end_time {
             warnings.push(format!(
@@ -492,6 +487,7 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
     };
     let mut wall_set = walls::build(&geometry.walls, &ctx, &mut warnings)?;
     wall_set.wall_cells = walls::bin_walls(&wall_set.primitives, &grid, (max_radius + bridge_reach) as f32);
+    check_dampers(&kinds, &wall_set.primitives, &contacts, (&material_names, &wall_material_names), dt, file)?;
 
     let mut inflows = Vec::new();
     for (i, inflow) in geometry.inflows.iter().enumerate() {

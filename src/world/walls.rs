@@ -123,8 +123,7 @@ pub fn load_stl(path: &Path, transform: &Transform) -> Result<StlTriangles, Inpu
     // lines, and a `solid` name of any length. A binary STL whose header starts with "solid" (many
     // CAD tools write one) has exactly the size its triangle count announces.
     let text = ascii_stl_text(&bytes);
-    let binary_size_fits = bytes.len() >= 84
-        && bytes.len() as u64 == 84 + 50 * u32::from_le_bytes(bytes[80..84].try_into().unwrap()) as u64;
+    let binary_size_fits = binary_stl_announced(&bytes).is_some_and(|(_, size)| size == bytes.len() as u64);
     let is_ascii = text.starts_with(b"solid") && !binary_size_fits && text.windows(5).any(|w| w == b"facet");
     // Text without a facet is no STL of either kind (a binary STL's triangle count and floats
     // are bytes outside printable text); read as binary it would seem to announce a triangle
@@ -181,16 +180,14 @@ pub fn load_stl(path: &Path, transform: &Transform) -> Result<StlTriangles, Inpu
 /// attribute). Read here rather than by `stl_io`, which takes any file starting with "solid " for
 /// ASCII, and many CAD tools write binary files whose header starts with "solid".
 fn read_binary_stl(bytes: &[u8], file: &str) -> Result<Vec<[[f32; 3]; 3]>, InputError> {
-    if bytes.len() < 84 {
+    let Some((count, expected)) = binary_stl_announced(bytes) else {
         return Err(InputError::new(
             file,
             format!("is truncated: {} bytes, less than a binary STL header", bytes.len()),
             "export the mesh again",
         ));
-    }
-    let count = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as usize;
-    let expected = 84 + 50 * count;
-    if bytes.len() < expected {
+    };
+    if (bytes.len() as u64) < expected {
         return Err(InputError::new(
             file,
             format!(
@@ -207,6 +204,13 @@ fn read_binary_stl(bytes: &[u8], file: &str) -> Result<Vec<[[f32; 3]; 3]>, Input
             [0, 1, 2].map(|v| [0, 1, 2].map(|k| f(base + 12 * v + 4 * k)))
         })
         .collect())
+}
+
+/// A binary STL's announced triangle count and the file size it implies (the 80-byte header,
+/// the u32 count, 50 bytes a triangle); `None` for a file shorter than header and count.
+fn binary_stl_announced(bytes: &[u8]) -> Option<(usize, u64)> {
+    let count = u32::from_le_bytes(bytes.get(80..84)?.try_into().expect("four bytes"));
+    Some((count as usize, 84 + 50 * count as u64))
 }
 
 /// The file as `read_ascii_stl` reads it: without a UTF-8 byte-order mark and leading white
