@@ -1,5 +1,6 @@
 // Velocity Verlet, the twin of `CpuStepper::half_kick` and `drift` (src/cpu/mod.rs):
-// half kick v += ½ dt (F/m + g), ω += ½ dt T/I with I = 2/5 m r², then drift x += v dt, compensated.
+// half kick v += ½ dt (F/m + g), compensated, ω += ½ dt T/I with I = 2/5 m r², then drift
+// x += v dt, compensated.
 // A particle whose centre leaves the domain is parked where it left (velocity zeroed, radius
 // negated: "removed"); the host removes and counts it at the next synchronisation, as
 // `SimState::remove_outflow` does every step on the CPU.
@@ -10,7 +11,23 @@
 @group(0) @binding(3) var<storage, read_write> angular_velocity: array<vec4<f32>>;
 @group(0) @binding(4) var<storage, read> force: array<vec4<f32>>;
 @group(0) @binding(5) var<storage, read> torque: array<vec4<f32>>;
-@group(0) @binding(6) var<storage, read_write> position_residual: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read_write> velocity_residual: array<vec4<f32>>;
+@group(0) @binding(7) var<storage, read_write> position_residual: array<vec4<f32>>;
+
+// a + b with what rounding loses (`cpu::compensated_add`): Knuth's TwoSum. `one` (the sign of dt)
+// keeps the compiler from folding (a + b) - a into b, which would zero the residual.
+struct CompensatedSum {
+    sum: vec3<f32>,
+    lost: vec3<f32>,
+}
+
+fn two_sum(a: vec3<f32>, b: vec3<f32>) -> CompensatedSum {
+    let one = sign(params.dt);
+    let sum = a + b;
+    let b_kept = sum - a * one;
+    let a_kept = sum - b_kept * one;
+    return CompensatedSum(sum, (a - a_kept) + (b - b_kept));
+}
 
 // The closing kick (after the contact pass) also adopts the free liquid the pass left in force.w.
 fn half_kick(i: u32, closing: bool) {
@@ -20,24 +37,20 @@ fn half_kick(i: u32, closing: bool) {
     let mass = velocity[i].w;
     let radius = position[i].w;
     let accel = force[i].xyz / mass + params.gravity;
-    velocity[i] = vec4<f32>(velocity[i].xyz + accel * (0.5 * params.dt), mass);
+    let v = two_sum(velocity[i].xyz, accel * (0.5 * params.dt) + velocity_residual[i].xyz);
+    velocity_residual[i] = vec4<f32>(v.lost, 0.0);
+    velocity[i] = vec4<f32>(v.sum, mass);
     let inertia = 0.4 * mass * radius * radius;
     let alpha = torque[i].xyz / inertia;
     angular_velocity[i] = vec4<f32>(angular_velocity[i].xyz + alpha * (0.5 * params.dt),
                                     select(angular_velocity[i].w, force[i].w, closing));
 }
 
-// x ← x + v dt with the residual carrying what rounding x loses (Knuth's TwoSum; `cpu::drift`). `one`
-// (the sign of dt) keeps the compiler from folding (x + s) - x into s, which would zero the residual.
+// x ← x + v dt with the residual carrying what rounding x loses (`cpu::drift`).
 fn drift(i: u32) -> vec3<f32> {
-    let one = sign(params.dt);
-    let a = position[i].xyz;
-    let b = velocity[i].xyz * params.dt + position_residual[i].xyz;
-    let sum = a + b;
-    let b_kept = sum - a * one;
-    let a_kept = sum - b_kept * one;
-    position_residual[i] = vec4<f32>((a - a_kept) + (b - b_kept), 0.0);
-    return sum;
+    let x = two_sum(position[i].xyz, velocity[i].xyz * params.dt + position_residual[i].xyz);
+    position_residual[i] = vec4<f32>(x.lost, 0.0);
+    return x.sum;
 }
 
 @compute @workgroup_size(64)
@@ -57,6 +70,7 @@ fn kick_drift(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
     } else {
         position[i] = vec4<f32>(x, -position[i].w);
         velocity[i] = vec4<f32>(vec3<f32>(0.0), velocity[i].w);
+        velocity_residual[i] = vec4<f32>(0.0);
         angular_velocity[i] = vec4<f32>(vec3<f32>(0.0), angular_velocity[i].w);
     }
 }

@@ -1489,7 +1489,7 @@ fn checkpoint_time(s: &Scratch, stderr: &str) -> f64 {
     let bytes = std::fs::read(s.out().join("checkpoint.bin"))
         .unwrap_or_else(|e| panic!("no checkpoint.bin after the blow-up: {e}\n{stderr}"));
     assert!(bytes.len() > 16);
-    assert_eq!(&bytes[..8], b"GFCKPT3\n", "not a granflow checkpoint");
+    assert_eq!(&bytes[..8], b"GFCKPT4\n", "not a granflow checkpoint");
     let header_len = u64::from_le_bytes(bytes[8..16].try_into().unwrap()) as usize;
     let header: Value = serde_json::from_slice(&bytes[16..16 + header_len]).expect("the checkpoint header is JSON");
     header["time"].as_f64().expect("a time in the checkpoint header")
@@ -1509,7 +1509,7 @@ fn resume_refuses_a_checkpoint_of_another_format() {
     let stderr = text(&o.stderr);
     assert!(!o.status.success(), "an old checkpoint was resumed:\n{stderr}");
     assert!(stderr.contains("checkpoint.bin") && stderr.contains("checkpoint format 1"), "{stderr}");
-    assert!(stderr.contains("reads formats 2 and 3") && stderr.contains("rerun the case"), "{stderr}");
+    assert!(stderr.contains("reads formats 2 to 4") && stderr.contains("rerun the case"), "{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
     assert_eq!(std::fs::read(&checkpoint).unwrap(), bytes, "the refused checkpoint was changed");
 }
@@ -1938,15 +1938,4 @@ fn unused_sizes_and_frequent_checkpoints() {
     assert!(stdout.contains("time.checkpoint_interval = 0.000000001 s is 1 steps"), "{stdout}");
     assert!(stdout.contains("checkpoint every 100 steps or more"), "{stdout}");
     assert!(!expect_accepted("checkpoint_default", base_case()).contains("checkpoint_interval"));
-}
-
-/// A time step so short that f32 velocities cannot resolve a half kick of gravity at chute speeds
-/// is warned about with the bound ulp(5 m/s) / (g dt): 4.768e-7 / (9.81 × 2e-7) = 24.3 %. One
-/// bead falling at that step ran 1.3 % slow after 0.1 s. The base case's step gets no warning.
-#[test]
-fn a_time_step_too_short_for_f32_velocities_is_warned_about() {
-    let stdout = expect_accepted("time_step_2e-7", with(base_case(), "/time/time_step", json!(2e-7)));
-    assert!(stdout.contains("dt = 2.000e-7 s is short for f32 velocities"), "{stdout}");
-    assert!(stdout.contains("is rounded by up to 24.3 % of itself"), "{stdout}");
-    assert!(!expect_accepted("time_step_auto", base_case()).contains("f32 velocities"));
 }

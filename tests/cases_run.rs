@@ -107,7 +107,7 @@ fn inflow_rate_outflow_and_outputs() {
         assert!(out.join(format!("vtk/particles_{f:06}.vtp")).exists());
     }
     assert!(out.join("vtk/wall_00_plate.vtp").exists());
-    assert!(std::fs::read(out.join("checkpoint.bin")).unwrap().starts_with(b"GFCKPT3\n"));
+    assert!(std::fs::read(out.join("checkpoint.bin")).unwrap().starts_with(b"GFCKPT4\n"));
     // A second run into the same directory must not overwrite it silently.
     let (ok, _, stderr) = granflow(&["run", case.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert!(!ok && stderr.contains("already holds a run"), "{stderr}");
@@ -207,38 +207,49 @@ fn unreachable_rate_is_reported() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-/// A checkpoint of format 2 (before the position residuals) still resumes, as format 3 with every
-/// residual zero: both resumes write the same time series and the same last frame, byte for byte.
+/// Checkpoints of the formats before the residual arrays still resume, with those residuals
+/// zero: format 3 (no velocity residuals) and format 2 (neither) resume to the same time series
+/// and last frame, byte for byte, as the format-4 checkpoint with those arrays zeroed.
 #[test]
-fn a_checkpoint_without_position_residuals_resumes() {
-    let dir = scratch("resume_format_2");
+fn checkpoints_of_older_formats_resume() {
+    let dir = scratch("resume_older_formats");
     let case = write_case(&dir, &flow_case(0.2, 0.03));
-    let (old, zeroed) = (dir.join("format_2"), dir.join("zeroed"));
-    let (ok, _, e) = granflow(&["run", case.to_str().unwrap(), "--out", old.to_str().unwrap(), "--until", "0.13"]);
+    let first = dir.join("first");
+    let (ok, _, e) = granflow(&["run", case.to_str().unwrap(), "--out", first.to_str().unwrap(), "--until", "0.13"]);
     assert!(ok, "{e}");
-    copy_dir(&old, &zeroed);
-    let bytes = std::fs::read(old.join("checkpoint.bin")).unwrap();
-    assert!(bytes.starts_with(b"GFCKPT3\n"));
+    let bytes = std::fs::read(first.join("checkpoint.bin")).unwrap();
+    assert!(bytes.starts_with(b"GFCKPT4\n"));
     let header_len = u64::from_le_bytes(bytes[8..16].try_into().unwrap()) as usize;
     let header: Value = serde_json::from_slice(&bytes[16..16 + header_len]).unwrap();
     let n = header["particles"].as_u64().unwrap() as usize;
     assert!(n > 10, "{n} particles");
-    // The residuals are the second array, after the positions (16 bytes a particle each).
-    let residuals = 16 + header_len + 16 * n..16 + header_len + 32 * n;
-    assert!(bytes[residuals.clone()].iter().any(|&b| b != 0), "the run carried some residual");
-    let mut format_2 = bytes.clone();
-    format_2.drain(residuals.clone());
-    format_2[6] = b'2';
-    std::fs::write(old.join("checkpoint.bin"), format_2).unwrap();
-    let mut zero_residuals = bytes;
-    zero_residuals[residuals].fill(0);
-    std::fs::write(zeroed.join("checkpoint.bin"), zero_residuals).unwrap();
-    for out in [&old, &zeroed] {
-        let (ok, _, e) = granflow(&["run", "--resume", out.to_str().unwrap(), "--until", "0.2", "--backend", "cpu"]);
-        assert!(ok, "{e}");
+    // The arrays after the header, 16 bytes a particle each: position 0, position residual 1,
+    // velocity 2, velocity residual 3.
+    let array = |k: usize| 16 + header_len + 16 * n * k..16 + header_len + 16 * n * (k + 1);
+    for k in [1, 3] {
+        assert!(bytes[array(k)].iter().any(|&b| b != 0), "the run carried some residual in array {k}");
     }
-    for file in ["timeseries.csv", "vtk/particles_000004.vtp"] {
-        assert!(std::fs::read(old.join(file)).unwrap() == std::fs::read(zeroed.join(file)).unwrap(), "{file} differs");
+    // Each format with the arrays it lacks, last first (so the earlier ranges stay put).
+    for (format, lacks) in [(b'3', &[3][..]), (b'2', &[3, 1][..])] {
+        let name = |what: &str| dir.join(format!("{what}_{}", format as char));
+        let (older, zeroed) = (name("format"), name("zeroed"));
+        let (mut older_bytes, mut zeroed_bytes) = (bytes.clone(), bytes.clone());
+        for &k in lacks {
+            older_bytes.drain(array(k));
+            zeroed_bytes[array(k)].fill(0);
+        }
+        older_bytes[6] = format;
+        for (out, checkpoint) in [(&older, older_bytes), (&zeroed, zeroed_bytes)] {
+            copy_dir(&first, out);
+            std::fs::write(out.join("checkpoint.bin"), checkpoint).unwrap();
+            let (ok, _, e) =
+                granflow(&["run", "--resume", out.to_str().unwrap(), "--until", "0.2", "--backend", "cpu"]);
+            assert!(ok, "format {}: {e}", format as char);
+        }
+        for file in ["timeseries.csv", "vtk/particles_000004.vtp"] {
+            let same = std::fs::read(older.join(file)).unwrap() == std::fs::read(zeroed.join(file)).unwrap();
+            assert!(same, "format {}: {file} differs", format as char);
+        }
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }

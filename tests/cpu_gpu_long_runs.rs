@@ -6,7 +6,7 @@
 //! - (b) the kinetic-energy history of a pour from an inflow, sampled at the output intervals:
 //!   within 2 % (the time integral, and 20 ms windows);
 //! - (c) the outflow of a draining bin through its orifice: the mass drained and the discharge
-//!   rate within 2 %.
+//!   rate within 3 σ of the CPU's drains from eight fills (one drain is one draw of a jamming flow).
 //!
 //! Each test runs the same case on both steppers through the public API, as `granflow run` does
 //! (steps, and the state read at output intervals), and prints the measured differences. Runs on
@@ -257,14 +257,8 @@ fn floor_with_hole(x: f64, y: f64, hole: f64) -> std::path::PathBuf {
     path
 }
 
-/// (c) A bin of 1,500 beads, poured from a random loose fill onto a floor (STL) with a 50 mm
-/// square orifice in a 100 mm square, drains through it and out of the domain's −z face until
-/// what is left rests around the orifice. Asserted: the outflow mass at the end and the discharge
-/// rate between a quarter and three quarters of it, within 2 %; printed: the mass out at every
-/// output interval (5 ms) once a quarter of what drains by the end has left.
-#[test]
-fn draining_bin_outflow_mass_agrees_within_two_percent() {
-    let Some(ctx) = gpu_or_skip() else { return };
+/// The bin of test (c), its random loose fill drawn with `seed`.
+fn draining_bin(seed: u64) -> Arc<World> {
     let (x, y) = (0.1, 0.1);
     let mut walls = sides(x, y);
     walls.push(
@@ -274,40 +268,73 @@ fn draining_bin_outflow_mass_agrees_within_two_percent() {
     case["materials"]["glass"]["normal_model"]["stiffness"] = json!(2.5e4);
     case["wall_materials"]["steel"]["normal_model"]["stiffness"] = json!(2.5e4);
     case["particle_sets"][0]["fill"] =
-        json!({"min": [0.0, 0.0, 0.005], "max": [x, y, 0.055], "arrangement": "random", "count": 1500, "seed": 5});
-    let world = world(&case);
-    let total = world.initial.total_mass();
-    let mut out: [Vec<(f64, f64)>; 2] = [Vec::new(), Vec::new()];
-    let (cpu_s, gpu_s) = both(&world, ctx, |gpu, s| out[gpu as usize].push((s.time, s.outflow.total_mass())));
-    let [cpu, gpu] = &out;
-    let drained = cpu.last().unwrap().1;
-    let window: Vec<(f64, f64, f64)> =
-        cpu.iter().zip(gpu).filter(|(c, _)| c.1 >= 0.25 * drained).map(|(c, g)| (c.0, c.1, g.1 / c.1 - 1.0)).collect();
-    let (t, m, worst) = window.iter().copied().max_by(|a, b| a.2.abs().total_cmp(&b.2.abs())).unwrap();
-    // Discharge rate between a quarter and three quarters of the drained mass.
-    let rate = |h: &[(f64, f64)]| {
-        let first = h.iter().find(|s| s.1 >= 0.25 * drained).unwrap();
-        let last = h.iter().find(|s| s.1 >= 0.75 * drained).unwrap();
-        (last.1 - first.1) / (last.0 - first.0)
+        json!({"min": [0.0, 0.0, 0.005], "max": [x, y, 0.055], "arrangement": "random", "count": 1500, "seed": seed});
+    world(&case)
+}
+
+/// What a drain gives: the mass out at the end and the discharge rate between a quarter and
+/// three quarters of it, from the mass out at each output (time, kg).
+fn drain_figures(out: &[(f64, f64)]) -> (f64, f64) {
+    let drained = out.last().unwrap().1;
+    let first = out.iter().find(|s| s.1 >= 0.25 * drained).unwrap();
+    let last = out.iter().find(|s| s.1 >= 0.75 * drained).unwrap();
+    (drained, (last.1 - first.1) / (last.0 - first.0))
+}
+
+/// Mean and sample standard deviation.
+fn mean_and_deviation(values: &[f64]) -> (f64, f64) {
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    (mean, (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt())
+}
+
+/// Fills the CPU drains to set the scatter of test (c).
+const DRAIN_FILLS: u64 = 8;
+
+/// (c) A bin of 1,500 beads, poured from a random loose fill onto a floor (STL) with a 50 mm
+/// square orifice in a 100 mm square, drains through it and out of the domain's −z face until
+/// what is left rests around the orifice. How much drains before the rest jams depends on the
+/// arches the beads happen to form, so one drain is one draw: over 12 fills the CPU's mass out
+/// at the end scattered by σ = 2.6 % and its discharge rate by 5 % (measured), and the GPU's
+/// drain, whose trajectory parts from the CPU's (rounding), is another draw. So the GPU's (fill 5) is
+/// compared with the CPU's from fills 1–8: its mass out at the end and its discharge rate (from
+/// a quarter to three quarters of that) each within 3 σ of the CPU's mean, σ the CPU's sample
+/// scatter, itself bounded (end mass below 5 %, rate below 8 %) so that a wild flow on the CPU
+/// cannot widen the tolerance.
+#[test]
+fn draining_bin_outflow_lies_within_the_scatter_of_drains() {
+    let Some(ctx) = gpu_or_skip() else { return };
+    let sampled = |stepper: &mut dyn Stepper, world: &World| {
+        let mut out = Vec::new();
+        let seconds = run(stepper, world, |s| out.push((s.time, s.outflow.total_mass())));
+        (drain_figures(&out), seconds)
     };
+    let (mut ends, mut rates, mut cpu_seconds) = (Vec::new(), Vec::new(), 0.0);
+    for seed in 1..=DRAIN_FILLS {
+        let world = draining_bin(seed);
+        let ((end, rate), seconds) = sampled(&mut CpuStepper::new(world.clone(), initial_state(&world), 2), &world);
+        println!("cpu, fill {seed}: {end:.5} kg out, {rate:.4} kg/s");
+        ends.push(end);
+        rates.push(rate);
+        cpu_seconds += seconds;
+    }
+    let world = draining_bin(5);
+    let total = world.initial.total_mass();
+    let mut gpu = GpuStepper::new(ctx, world.clone(), initial_state(&world)).expect("the GPU takes the case");
+    let ((gpu_end, gpu_rate), gpu_seconds) = sampled(&mut gpu, &world);
+    let ((end_mean, end_sigma), (rate_mean, rate_sigma)) = (mean_and_deviation(&ends), mean_and_deviation(&rates));
+    let sigmas = |gpu: f64, mean: f64, sigma: f64| (gpu - mean) / sigma;
     println!(
-        "{} beads, {total:.4} kg: {} samples from a quarter of the drained mass on; largest difference of the mass out {:+.3} % at t = {t:.3} s \
-         ({m:.4} kg on the cpu; tolerance 2 %); discharge rate from 25 to 75 % of that: cpu {:.4} kg/s, gpu {:.4} kg/s; at the end cpu \
-         {:.4} kg, gpu {:.4} kg out; cpu {cpu_s:.1} s, gpu {gpu_s:.1} s",
+        "{} beads, {total:.4} kg; cpu over {DRAIN_FILLS} fills: {end_mean:.5} kg out (σ {:.2} %), {rate_mean:.4} kg/s (σ {:.2} %); \
+         gpu, fill 5: {gpu_end:.5} kg ({:+.2} σ), {gpu_rate:.4} kg/s ({:+.2} σ); cpu {cpu_seconds:.1} s, gpu {gpu_seconds:.1} s",
         world.initial.len(),
-        window.len(),
-        100.0 * worst,
-        rate(cpu),
-        rate(gpu),
-        cpu.last().unwrap().1,
-        gpu.last().unwrap().1
+        100.0 * end_sigma / end_mean,
+        100.0 * rate_sigma / rate_mean,
+        sigmas(gpu_end, end_mean, end_sigma),
+        sigmas(gpu_rate, rate_mean, rate_sigma)
     );
-    assert!(window.len() >= 8, "the comparison covers the discharge");
-    assert!(drained > 0.3 * total, "a drain: {drained} of {total} kg out");
-    // The outflow mass (what drained by the end) and the discharge rate, each within 2 %. The
-    // mass out at a single output is not asserted: early in the drain 2 % is about ten beads, and
-    // the two chaotic trajectories pass single beads through the orifice at different steps
-    // (measured +1.5 % and +2.06 % in two versions of the code).
-    assert!(rel(gpu.last().unwrap().1, drained) < 0.02, "outflow mass at the end");
-    assert!(rel(rate(gpu), rate(cpu)) < 0.02, "discharge rate");
+    assert!(end_mean > 0.3 * total, "a drain: {end_mean} of {total} kg out");
+    assert!(end_sigma < 0.05 * end_mean && rate_sigma < 0.08 * rate_mean, "the CPU's drains scatter too much");
+    assert!(sigmas(gpu_end, end_mean, end_sigma).abs() < 3.0, "outflow mass at the end");
+    assert!(sigmas(gpu_rate, rate_mean, rate_sigma).abs() < 3.0, "discharge rate");
 }

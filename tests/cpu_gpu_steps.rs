@@ -331,6 +331,7 @@ fn same_particles(a: &granflow::world::particles::Particles, b: &granflow::world
     };
     (&a.position, &a.velocity, &a.angular_velocity, &a.force, &a.torque, &a.material, &a.id)
         == (&b.position, &b.velocity, &b.angular_velocity, &b.force, &b.torque, &b.material, &b.id)
+        && (&a.position_residual, &a.velocity_residual) == (&b.position_residual, &b.velocity_residual)
         && rows(a) == rows(b)
 }
 

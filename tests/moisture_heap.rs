@@ -53,21 +53,32 @@ fn heap_slope(wt: Option<f64>, seed: u64) -> f64 {
     mean_z / mean_x
 }
 
-/// Measured (this file's set-up): tan α dry 0.462 and 0.488 (two draws of sizes and positions);
-/// moist spheres with 50 µm asperities 0.2 wt % 0.551, 1 wt % 0.660, 5 wt % 0.711. The
-/// asperities keep touching surfaces apart, so the force at contact grows with the bridge volume
-/// (S⁺ = (h/2) sqrt(R/V) falls) and levels off once V ≫ R h² (Halsey & Levine 1998); on smooth
-/// spheres Willett's force at contact, 2πRσ e^{f1(V*)}, changes little with the volume.
+/// Draws of sizes and positions (fill seeds) per moisture level.
+const DRAWS: u64 = 3;
+
+/// Measured (this file's set-up, fills 1–3): tan α dry 0.490, 0.454, 0.465; moist spheres with
+/// 50 µm asperities 0.2 wt % 0.557, 0.590, 0.592; 1 wt % 0.662, 0.625, 0.634; 5 wt % 0.676, 0.673,
+/// 0.670. One heap is one draw (dry over six fills: σ = 0.024), so the levels are compared by
+/// their means over three fills, each step by more than twice the standard error of a difference
+/// of two means, from the scatter of single heaps about their level's mean pooled over the levels.
+/// The asperities keep touching surfaces apart, so the force at contact grows with the bridge
+/// volume (S⁺ = (h/2) sqrt(R/V) falls) and levels off once V ≫ R h² (Halsey & Levine 1998); on
+/// smooth spheres Willett's force at contact, 2πRσ e^{f1(V*)}, changes little with the volume.
 #[test]
 fn moist_heap_stands_steeper_and_more_moisture_steeper_still() {
-    let dry = heap_slope(None, 1);
-    let dry_other_sizes = heap_slope(None, 2);
-    let scatter = (dry - dry_other_sizes).abs().max(0.01);
-    let moist = [0.2, 1.0, 5.0].map(|wt| heap_slope(Some(wt), 1));
+    let levels = [None, Some(0.2), Some(1.0), Some(5.0)];
+    let slopes = levels.map(|wt| (1..=DRAWS).map(|seed| heap_slope(wt, seed)).collect::<Vec<f64>>());
+    let means = slopes.clone().map(|draws| draws.iter().sum::<f64>() / DRAWS as f64);
+    let squares: f64 =
+        slopes.iter().zip(&means).flat_map(|(draws, m)| draws.iter().map(move |x| (x - m).powi(2))).sum();
+    let scatter = (squares / (levels.len() as f64 * (DRAWS as f64 - 1.0))).sqrt();
+    let margin = 2.0 * scatter * (2.0 / DRAWS as f64).sqrt();
     println!(
-        "tan α: dry {dry:.3} (other sizes {dry_other_sizes:.3}), 0.2 / 1 / 5 wt %: {moist:.3?}; scatter {scatter:.3}"
+        "tan α over {DRAWS} fills: dry {:.3}, 0.2 / 1 / 5 wt % {:.3} / {:.3} / {:.3}; one heap's scatter {scatter:.3}, \
+         margin {margin:.3}",
+        means[0], means[1], means[2], means[3]
     );
-    assert!(moist[0] > dry.max(dry_other_sizes) + 2.0 * scatter, "0.2 wt % stands steeper than dry");
-    assert!(moist[1] > moist[0] + 2.0 * scatter, "1 wt % stands steeper than 0.2 wt %");
-    assert!(moist[2] > moist[1], "5 wt % stands steeper than 1 wt %, by less (the pendular plateau)");
+    assert!(means[1] > means[0] + margin, "0.2 wt % stands steeper than dry");
+    assert!(means[2] > means[1] + margin, "1 wt % stands steeper than 0.2 wt %");
+    assert!(means[3] > means[2], "5 wt % stands steeper than 1 wt %, by less (the pendular plateau)");
 }

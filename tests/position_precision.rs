@@ -1,10 +1,12 @@
-//! Precision of positions far from the origin (physics.md, section 8). Centres are f32, and
+//! Precision of positions far from the origin and of velocities at short time steps (physics.md,
+//! section 8). Centres are f32, and
 //! 4 m from the origin f32 resolves 4.8e-7 m: a drift step below half of that was rounded away,
 //! and overlaps came in steps of 2.4e-7 m at 3 m. The drift now carries what rounding loses
 //! (compensated summation) and the contacts are measured from the full centres, so a slow sphere
 //! moves as far as v t says and a resting one sinks to its static overlap m g / k_n, resolved to a
 //! unit in the last place of the centre-to-contact distance (r against a wall, 2r between two
-//! spheres) instead of the coordinate's. On the CPU and on the GPU, which must agree to the bit.
+//! spheres) instead of the coordinate's. Velocities are f32 too, and the kicks are compensated
+//! the same way. On the CPU and on the GPU, which must agree to the bit.
 
 mod support;
 
@@ -136,4 +138,42 @@ fn spheres_resting_far_from_the_origin_sink_to_their_static_overlaps() {
         ends.push((s.particles.position.clone(), s.particles.position_residual.clone()));
     }
     assert!(ends.windows(2).all(|w| w[0] == w[1]), "the GPU's centres and residuals equal the CPU's");
+}
+
+/// A bead falling at 5 m/s with dt = 0.2 µs: a half kick of gravity, 9.81e-7 m/s, is 2.06 units
+/// in the last place of its speed (4.77e-7 m/s), and rounded to 2 every kick it gained 2.8 % too
+/// little speed (5.4e-4 m/s in 10,000 steps; one bead fell 1.26 % slow after 0.1 s). Compensated,
+/// velocity plus residual is the sum of the kicks within 1e-8 m/s, and the centre follows
+/// x0 + v0 t + g t²/2 (exact for velocity Verlet under a constant force) within 1e-9 m.
+#[test]
+fn free_fall_gains_every_kick_at_a_short_time_step() {
+    let mut case = base_case(linear_material(STIFFNESS, 0.3, 0.5, 0.0), [0.0, 0.0, -9.81], json!([]), 0.02);
+    case["time"]["time_step"] = json!(2e-7);
+    let world = world(&case);
+    let dt = world.params.dt;
+    let half_kick = world.params.gravity[2] * (0.5 * dt);
+    let (z0, v0) = (0.05f32, -5.0f32);
+    assert!(half_kick.abs() < 2.1 * (5.0f32.next_up() - 5.0), "each kick is a few units of the speed");
+    let steps = 10_000;
+    let mut ends = Vec::new();
+    for (name, mut stepper) in steppers(&world, &[sphere(Vec3::new(0.0, 0.0, z0), RADIUS, Vec3::Z * v0)]) {
+        run(stepper.as_mut(), steps, |_| {});
+        let s = stepper.state();
+        let p = &s.particles;
+        let speed = p.velocity[0].z as f64 + p.velocity_residual[0].z as f64;
+        let expected = v0 as f64 + 2.0 * steps as f64 * half_kick as f64;
+        let t = steps as f64 * dt as f64;
+        let fallen = centre(s, 0).z - z0 as f64;
+        let expected_fall = v0 as f64 * t + half_kick as f64 / dt as f64 * t * t;
+        println!(
+            "{name}: v = {speed:.10} m/s, sum of the kicks {expected:.10} m/s ({:+.2e}); fell {fallen:.10e} m, \
+             kinematics {expected_fall:.10e} m ({:+.2e} m)",
+            speed - expected,
+            fallen - expected_fall
+        );
+        assert!((speed - expected).abs() < 1e-8, "{name}: v = {speed} m/s, the kicks sum to {expected} m/s");
+        assert!((fallen - expected_fall).abs() < 1e-9, "{name}: fell {fallen} m, kinematics {expected_fall} m");
+        ends.push((p.position.clone(), p.position_residual.clone(), p.velocity.clone(), p.velocity_residual.clone()));
+    }
+    assert!(ends.windows(2).all(|w| w[0] == w[1]), "the GPU's centre, velocity and residuals equal the CPU's");
 }

@@ -14,7 +14,7 @@ use crate::world::World;
 use crate::world::inflow::InflowProgress;
 use crate::world::particles::{occupied, sphere_inertia};
 use contacts::{ContactInputs, ContactOutputs, ContactScratch, particle_contacts};
-use glam::{Vec3, Vec4};
+use glam::{Vec3, Vec3A, Vec4};
 use rayon::prelude::*;
 use std::sync::Arc;
 
@@ -54,34 +54,54 @@ impl PhaseTimes {
     }
 }
 
-/// Half a velocity-Verlet kick of one particle (velocity `v`, angular velocity `w`, force `f`,
-/// torque `t`, radius); the closing kick (after the contact pass) also adopts the free liquid the
-/// contact pass left in `f.w`.
+/// Half a velocity-Verlet kick of one particle (velocity `v` with its `v_residual`, angular
+/// velocity `w`, force `f`, torque `t`, radius); the closing kick (after the contact pass) also
+/// adopts the free liquid the contact pass left in `f.w`. The velocity is compensated as the
+/// centre is (`compensated_add`): a half kick of gravity, g dt/2, is a few units in the last
+/// place of a chute's speed at short steps, and rounding it the same way every kick made a bead
+/// fall 1.3 % slow after 0.1 s at dt = 0.2 µs. The angular velocity is not: in free flight no
+/// torque acts on it, and in contact the contact's spring ties it to the motion.
 #[allow(clippy::too_many_arguments)]
-fn half_kick(v: &mut Vec4, w: &mut Vec4, f: &Vec4, t: &Vec4, radius: f32, g: Vec3, dt: f32, closing: bool) {
+fn half_kick(
+    v: &mut Vec4,
+    v_residual: &mut Vec4,
+    w: &mut Vec4,
+    f: &Vec4,
+    t: &Vec4,
+    radius: f32,
+    g: Vec3A,
+    dt: f32,
+    closing: bool,
+) {
     let mass = v.w;
-    let accel = f.truncate() / mass + g;
-    *v = (v.truncate() + accel * (0.5 * dt)).extend(mass);
-    let alpha = t.truncate() / sphere_inertia(mass, radius);
-    *w = (w.truncate() + alpha * (0.5 * dt)).extend(if closing { f.w } else { w.w });
+    let accel = Vec3A::from_vec4(*f) / mass + g;
+    compensated_add(v, v_residual, accel * (0.5 * dt), dt.signum());
+    let alpha = Vec3A::from_vec4(*t) / sphere_inertia(mass, radius);
+    *w = (Vec3A::from_vec4(*w) + alpha * (0.5 * dt)).extend(if closing { f.w } else { w.w });
 }
 
-/// The drift x ← x + v dt of one centre `x` (w: the radius, kept), compensated: the `residual`
-/// carries what rounding x loses, so the exact centre is x + residual and a step smaller than
-/// half a unit in x's last place still moves the particle (it had stood still: a sphere at 4 m
-/// at 5 mm/s, 2.5e-8 m a step). Knuth's TwoSum of x and the step plus the residual, exact for
-/// any two f32 (Knuth 1969, TAOCP vol. 2, 4.2.2). `one` is 1.0 that a compiler cannot
-/// see through (the sign of dt): multiplied in, it keeps a shader compiler from folding
-/// (x + s) - x into s, which would make every residual zero (Mesa's NIR does for inexact floats).
+/// The drift x ← x + v dt of one centre `x` (w: the radius, kept), compensated, so a step
+/// smaller than half a unit in x's last place still moves the particle (it had stood still: a
+/// sphere at 4 m at 5 mm/s, 2.5e-8 m a step).
 fn drift(x: &mut Vec4, residual: &mut Vec4, v: Vec4, dt: f32) {
-    let one = dt.signum();
-    let a = x.truncate();
-    let b = v.truncate() * dt + residual.truncate();
+    compensated_add(x, residual, Vec3A::from_vec4(v) * dt, dt.signum());
+}
+
+/// `value` ← `value` + `step` (xyz; w kept) with compensated summation: the `residual` carries
+/// what rounding `value` loses, so the exact value is value + residual. Knuth's TwoSum of
+/// `value` and the step plus the residual, exact for any two f32 (Knuth 1969, TAOCP vol. 2,
+/// 4.2.2). `one` is 1.0 that a compiler cannot see through (the sign of dt): multiplied in, it
+/// keeps a shader compiler from folding (a + b) - a into b, which would make every residual zero
+/// (Mesa's NIR does for inexact floats). In `Vec3A`, whose lane-wise operations round as the
+/// scalar ones do, in a quarter of the instructions (`cpu::contacts::xyz`).
+fn compensated_add(value: &mut Vec4, residual: &mut Vec4, step: Vec3A, one: f32) {
+    let a = Vec3A::from_vec4(*value);
+    let b = step + Vec3A::from_vec4(*residual);
     let sum = a + b;
     let b_kept = sum - a * one;
     let a_kept = sum - b_kept * one;
     *residual = ((a - a_kept) + (b - b_kept)).extend(0.0);
-    *x = sum.extend(x.w);
+    *value = sum.extend(value.w);
 }
 
 /// The state at t = 0: the fills, nothing inserted yet.
@@ -147,17 +167,17 @@ impl CpuStepper {
     /// The opening half kick and the drift of velocity Verlet, in one sweep; returns whether
     /// every particle is still inside the domain (`SimState::remove_outflow` has nothing to do).
     fn kick_and_drift(&mut self) -> bool {
-        let (dt, g) = (self.world.params.dt, Vec3::from(self.world.params.gravity));
+        let (dt, g) = (self.world.params.dt, Vec3A::from(self.world.params.gravity));
         let world = &*self.world;
         let p = &mut self.state.particles;
         p.velocity
             .par_iter_mut()
-            .zip(p.angular_velocity.par_iter_mut())
+            .zip(p.velocity_residual.par_iter_mut().zip(p.angular_velocity.par_iter_mut()))
             .zip(p.force.par_iter().zip(p.torque.par_iter()))
             .zip(p.position.par_iter_mut().zip(p.position_residual.par_iter_mut()))
             .with_min_len(1024)
-            .map(|(((v, w), (f, t)), (x, residual))| {
-                half_kick(v, w, f, t, x.w, g, dt, false);
+            .map(|(((v, (v_residual, w)), (f, t)), (x, residual))| {
+                half_kick(v, v_residual, w, f, t, x.w, g, dt, false);
                 drift(x, residual, *v, dt);
                 inside_domain(world, *x)
             })
@@ -167,20 +187,20 @@ impl CpuStepper {
     /// The closing half kick, after the contact pass, in one sweep with the totals of the pass's
     /// summaries (`PassTotals::of`, summed in its chunks and order).
     fn closing_kick(&mut self) -> PassTotals {
-        let (dt, g) = (self.world.params.dt, Vec3::from(self.world.params.gravity));
+        let (dt, g) = (self.world.params.dt, Vec3A::from(self.world.params.gravity));
         let summaries = &self.summaries;
         let p = &mut self.state.particles;
         const C: usize = TOTALS_CHUNK;
         let chunks = p
             .velocity
             .par_chunks_mut(C)
-            .zip(p.angular_velocity.par_chunks_mut(C))
+            .zip(p.velocity_residual.par_chunks_mut(C).zip(p.angular_velocity.par_chunks_mut(C)))
             .zip(p.force.par_chunks(C).zip(p.torque.par_chunks(C)).zip(p.position.par_chunks(C)))
             .enumerate()
-            .map(|(c, ((v, w), ((f, t), x)))| {
+            .map(|(c, ((v, (v_residual, w)), ((f, t), x)))| {
                 let mut totals = PassTotals::default();
                 for k in 0..v.len() {
-                    half_kick(&mut v[k], &mut w[k], &f[k], &t[k], x[k].w, g, dt, true);
+                    half_kick(&mut v[k], &mut v_residual[k], &mut w[k], &f[k], &t[k], x[k].w, g, dt, true);
                     totals.add(c * C + k, &summaries[c * C + k], x[k], v[k]);
                 }
                 totals

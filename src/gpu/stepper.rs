@@ -43,6 +43,7 @@ struct DeviceState {
     params: wgpu::Buffer,
     position: wgpu::Buffer,
     position_residual: wgpu::Buffer,
+    velocity_residual: wgpu::Buffer,
     velocity: wgpu::Buffer,
     angular_velocity: wgpu::Buffer,
     force: wgpu::Buffer,
@@ -189,6 +190,7 @@ impl GpuStepper {
         let position = rows("position", &p.position);
         let position_residual = rows("position residual", &p.position_residual);
         let velocity = rows("velocity", &p.velocity);
+        let velocity_residual = rows("velocity residual", &p.velocity_residual);
         let angular_velocity = rows("angular velocity", &p.angular_velocity);
         let force = rows("force", &p.force);
         let torque = rows("torque", &p.torque);
@@ -244,9 +246,9 @@ impl GpuStepper {
             )
         };
         let contact_binds = [contact_bind(0), contact_bind(1)];
-        let kick_bindings = [&params, &position, &velocity, &angular_velocity, &force, &torque];
+        let kick_bindings = [&params, &position, &velocity, &angular_velocity, &force, &torque, &velocity_residual];
         let kick = ctx.bind(&self.kick, &kick_bindings);
-        // The drift also carries the residuals.
+        // The drift also carries the position residuals.
         let kick_drift = ctx.bind(&self.kick_drift, &[&kick_bindings[..], &[&position_residual]].concat());
         // The recorder reads the history just written: buffer 1 - k after a step that read k.
         let record_bind = |k: usize| {
@@ -282,6 +284,7 @@ impl GpuStepper {
                 vec4(&position),
                 vec4(&position_residual),
                 vec4(&velocity),
+                vec4(&velocity_residual),
                 vec4(&angular_velocity),
                 vec4(&force),
                 vec4(&torque),
@@ -312,6 +315,7 @@ impl GpuStepper {
             params,
             position,
             position_residual,
+            velocity_residual,
             velocity,
             angular_velocity,
             force,
@@ -405,6 +409,7 @@ impl GpuStepper {
             p.position = ctx.read(&d.position, n).map_err(read)?;
             p.position_residual = ctx.read(&d.position_residual, n).map_err(read)?;
             p.velocity = ctx.read(&d.velocity, n).map_err(read)?;
+            p.velocity_residual = ctx.read(&d.velocity_residual, n).map_err(read)?;
             p.angular_velocity = ctx.read(&d.angular_velocity, n).map_err(read)?;
             p.force = ctx.read(&d.force, n).map_err(read)?;
             p.torque = ctx.read(&d.torque, n).map_err(read)?;
@@ -534,6 +539,7 @@ impl GpuStepper {
         write_rows(queue, &d.position, n, &rows.position);
         write_rows(queue, &d.position_residual, n, &rows.position_residual);
         write_rows(queue, &d.velocity, n, &rows.velocity);
+        write_rows(queue, &d.velocity_residual, n, &rows.velocity_residual);
         write_rows(queue, &d.angular_velocity, n, &rows.angular_velocity);
         write_rows(queue, &d.force, n, &rows.force);
         write_rows(queue, &d.torque, n, &rows.torque);

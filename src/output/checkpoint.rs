@@ -14,12 +14,16 @@ use std::io;
 use std::path::Path;
 
 /// The version digit changes whenever a state struct's layout does (format 2: 32-byte
-/// `ContactSlot`; format 3: the position residuals after the positions), so an old checkpoint is
-/// refused with a clear message, not misread.
-const MAGIC: &[u8; 8] = b"GFCKPT3\n";
-/// The format before the position residuals, still read: its particles resume with residuals 0,
-/// as every run of that version had them.
-const MAGIC_WITHOUT_RESIDUALS: &[u8; 8] = b"GFCKPT2\n";
+/// `ContactSlot`; format 3: the position residuals after the positions; format 4: the velocity
+/// residuals after the velocities), so an old checkpoint is refused with a clear message, not
+/// misread.
+const MAGIC: &[u8; 8] = b"GFCKPT4\n";
+/// The oldest format still read. Formats before a residual array resume with those residuals 0,
+/// as every run of their version had them.
+const OLDEST_FORMAT_READ: u8 = b'2';
+/// The first formats with the position and with the velocity residuals.
+const FORMAT_WITH_POSITION_RESIDUALS: u8 = b'3';
+const FORMAT_WITH_VELOCITY_RESIDUALS: u8 = b'4';
 
 #[derive(Serialize, Deserialize)]
 struct Header {
@@ -85,6 +89,7 @@ pub fn write(
     bytes.extend_from_slice(cast_slice(&p.position));
     bytes.extend_from_slice(cast_slice(&p.position_residual));
     bytes.extend_from_slice(cast_slice(&p.velocity));
+    bytes.extend_from_slice(cast_slice(&p.velocity_residual));
     bytes.extend_from_slice(cast_slice(&p.angular_velocity));
     bytes.extend_from_slice(cast_slice(&p.force));
     bytes.extend_from_slice(cast_slice(&p.torque));
@@ -115,13 +120,13 @@ pub fn read(path: &Path, contact_slots: usize, wall_slots: usize) -> io::Result<
     if data.len() < 16 || data[..6] != MAGIC[..6] {
         return Err(invalid(path, "not a granflow checkpoint"));
     }
-    let has_residuals = data[..8] == MAGIC[..];
-    if !has_residuals && data[..8] != MAGIC_WITHOUT_RESIDUALS[..] {
+    let format = data[6];
+    if !(OLDEST_FORMAT_READ..=MAGIC[6]).contains(&format) || data[7] != MAGIC[7] {
         return Err(invalid(
             path,
             &format!(
-                "checkpoint format {} was written by another granflow version; this one reads formats {} and {}: rerun the case from its start",
-                data[6] as char, MAGIC_WITHOUT_RESIDUALS[6] as char, MAGIC[6] as char
+                "checkpoint format {} was written by another granflow version; this one reads formats {} to {}: rerun the case from its start",
+                format as char, OLDEST_FORMAT_READ as char, MAGIC[6] as char
             ),
         ));
     }
@@ -140,12 +145,18 @@ pub fn read(path: &Path, contact_slots: usize, wall_slots: usize) -> io::Result<
         ));
     }
     let n = header.particles;
+    let residuals = |since: u8, rest: &mut &[u8]| {
+        if format >= since { take(rest, n, path) } else { Ok(vec![Vec4::ZERO; n]) }
+    };
     let position = take(&mut rest, n, path)?;
-    let position_residual = if has_residuals { take(&mut rest, n, path)? } else { vec![Vec4::ZERO; n] };
+    let position_residual = residuals(FORMAT_WITH_POSITION_RESIDUALS, &mut rest)?;
+    let velocity = take(&mut rest, n, path)?;
+    let velocity_residual = residuals(FORMAT_WITH_VELOCITY_RESIDUALS, &mut rest)?;
     let particles = Particles {
         position,
         position_residual,
-        velocity: take(&mut rest, n, path)?,
+        velocity,
+        velocity_residual,
         angular_velocity: take(&mut rest, n, path)?,
         force: take(&mut rest, n, path)?,
         torque: take(&mut rest, n, path)?,

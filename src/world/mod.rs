@@ -138,29 +138,6 @@ impl World {
     }
 }
 
-/// Velocities are f32 (`layout`): a half kick g dt/2 is added to a velocity with the rounding of
-/// that velocity's last place, at most half of it each kick and the same way each kick while the
-/// velocity stays in one binade, so free fall can gain gravity with a relative error of up to
-/// ulp(v) / (g dt). Warned about where that reaches `VELOCITY_KICK_ERROR_WARNED` at 5 m/s, a
-/// chute's speed (one bead falling at dt = 2e-7 s ran 1.3 % slow after 0.1 s; physics.md §8).
-fn velocity_resolution_warning(gravity: f64, dt: f64) -> Option<String> {
-    const SPEED: f32 = 5.0;
-    let ulp = (SPEED.next_up() - SPEED) as f64;
-    let error = ulp / (gravity * dt);
-    (gravity > 0.0 && error > VELOCITY_KICK_ERROR_WARNED).then(|| {
-        format!(
-            "dt = {dt:.3e} s is short for f32 velocities: at {SPEED} m/s a half kick of gravity, g dt/2 = {:.3e} m/s, \
-             is rounded by up to {:.1} % of itself, and free fall can run fast or slow by as much (a longer \
-             time_step, where the contacts allow one, resolves it better)",
-            0.5 * gravity * dt,
-            100.0 * error
-        )
-    })
-}
-
-/// See `velocity_resolution_warning`.
-const VELOCITY_KICK_ERROR_WARNED: f64 = 0.02;
-
 /// Checkpoints closer than this many steps are warned about (each writes and syncs the state).
 const CHECKPOINT_STEPS_WARNED: f64 = 100.0;
 
@@ -442,9 +419,6 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
         }
     };
     check_step_count(&case, dt, file)?;
-    if let Some(warning) = velocity_resolution_warning(DVec3::from(case.time.gravity).length(), dt) {
-        warnings.push(warning);
-    }
     for (i, inflow) in case.inflows.iter().enumerate() {
         if inflow.start >= case.time.end_time {
             warnings.push(format!(

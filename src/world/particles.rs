@@ -30,6 +30,9 @@ pub struct Particles {
     pub position_residual: Vec<Vec4>,
     /// xyz: velocity [m/s]; w: mass [kg].
     pub velocity: Vec<Vec4>,
+    /// xyz: what the f32 velocity cannot hold of the exact one [m/s], below half a unit in the
+    /// last place of `velocity` (compensated kicks, `cpu::half_kick`); w: 0.
+    pub velocity_residual: Vec<Vec4>,
     /// xyz: angular velocity [rad/s]; w: free liquid carried, not in bridges [m^3] (moisture).
     pub angular_velocity: Vec<Vec4>,
     /// xyz: contact force of the last step [N]; w: the free liquid the contact pass left after
@@ -71,6 +74,7 @@ impl Particles {
         self.position.push(p.position.extend(p.radius));
         self.position_residual.push(Vec4::ZERO);
         self.velocity.push(p.velocity.extend(p.mass));
+        self.velocity_residual.push(Vec4::ZERO);
         self.angular_velocity.push(Vec3::ZERO.extend(p.liquid));
         self.force.push(Vec3::ZERO.extend(p.liquid));
         self.torque.push(Vec4::ZERO);
@@ -95,6 +99,7 @@ impl Particles {
         retain_rows(&mut self.position, keep, 1);
         retain_rows(&mut self.position_residual, keep, 1);
         retain_rows(&mut self.velocity, keep, 1);
+        retain_rows(&mut self.velocity_residual, keep, 1);
         retain_rows(&mut self.angular_velocity, keep, 1);
         retain_rows(&mut self.force, keep, 1);
         retain_rows(&mut self.torque, keep, 1);
@@ -113,6 +118,7 @@ impl Particles {
         permute_rows(&mut self.position, order, 1, &mut placed);
         permute_rows(&mut self.position_residual, order, 1, &mut placed);
         permute_rows(&mut self.velocity, order, 1, &mut placed);
+        permute_rows(&mut self.velocity_residual, order, 1, &mut placed);
         permute_rows(&mut self.angular_velocity, order, 1, &mut placed);
         permute_rows(&mut self.force, order, 1, &mut placed);
         permute_rows(&mut self.torque, order, 1, &mut placed);
