@@ -538,7 +538,7 @@ fn check(@builtin(global_invocation_id) gid: vec3<u32>) {
 /// gaps up to 1.2 S_c). The two sides do the same operations; differences come from the GPU's
 /// transcendental functions (pow, log, exp, atan, sin, cos) and fused multiply-adds. Measured on
 /// lavapipe (llvmpipe, LLVM 15), largest relative differences: rupture_distance 9.4e-7,
-/// willett_force 4.1e-6, toroidal_force 7e-6 below 0.8 S_c and 3.2e-5 above, bridge_share,
+/// willett_force 4.1e-6, toroidal_force 1.4e-5 below 0.8 S_c and 3.2e-5 above, bridge_share,
 /// viscous_bridge_force and derjaguin_radius bitwise equal. Asserted: 4e-6, 2e-5, 2e-5 / 1e-4,
 /// 1e-6.
 #[test]
