@@ -2,7 +2,8 @@
 //! the two trajectories have parted (f32 rounding differs between them, and granular flow
 //! amplifies it), so what must agree are the quantities a user reads off a run:
 //!
-//! - (a) the packing fraction of a settled bed, dry and moist: within 0.5 %;
+//! - (a) the packing fraction of a settled bed, dry and moist: within three standard deviations of
+//!   a difference of two fills (1.0 % dry, 1.6 % moist);
 //! - (b) the kinetic-energy history of a pour from an inflow, sampled at the output intervals:
 //!   within 2 % (the time integral, and 20 ms windows);
 //! - (c) the outflow of a draining bin through its orifice: the mass drained and the discharge
@@ -99,26 +100,29 @@ fn volume_in_slab(z: f64, r: f64, lo: f64, hi: f64) -> f64 {
 /// the exact volume of the beads inside the slab from the floor to 60 % of the bed's height at a
 /// packing fraction of 0.6 (the total volume over the box's area), over the slab's volume. Wide
 /// and shallow, so that many beads take part (the realisations differ by less) in few steps (what
-/// lavapipe's time goes by).
+/// lavapipe's time goes by). A settled bed is one draw: over 8 fills the CPU's packing fraction
+/// scattered by σ = 0.23 % (dry) and 0.37 % (moist), so two beds, the CPU's and the GPU's (whose
+/// trajectories part by rounding), differ by σ √2, and the tolerance is three times that.
 #[test]
-fn settled_bed_packing_fraction_agrees_within_half_a_percent() {
+fn settled_bed_packing_fraction_agrees_within_the_scatter_of_fills() {
     let Some(ctx) = gpu_or_skip() else { return };
-    settled_bed(ctx, None, 0.12, 3700);
+    settled_bed(ctx, None, 0.12, 3700, 3.0 * 2f64.sqrt() * 0.0023);
 }
 
 /// (a) again with moist beads (1 wt %, Willett bridges, 20 µm asperities) in a box of 105 mm
 /// (2,830 beads, the same depth): the bridges hold the bed looser, and the two paths must agree
 /// on how much. (Bridges widen the grid cells by their reach, so lavapipe takes longer per bead.)
 #[test]
-fn moist_settled_bed_packing_fraction_agrees_within_half_a_percent() {
+fn moist_settled_bed_packing_fraction_agrees_within_the_scatter_of_fills() {
     let Some(ctx) = gpu_or_skip() else { return };
     let moisture = json!({"water_content_wt_pct": 1.0, "contact_angle_deg": 10.0, "asperity_height": 2e-5});
-    println!("moist bed packing fraction (cpu) {:.5}", settled_bed(ctx, Some(moisture), 0.105, 2830));
+    let fraction = settled_bed(ctx, Some(moisture), 0.105, 2830, 3.0 * 2f64.sqrt() * 0.0037);
+    println!("moist bed packing fraction (cpu) {fraction:.5}");
 }
 
-/// Runs test (a) with the given bead moisture, `count` beads in a square box of `side`; returns
-/// the CPU's packing fraction.
-fn settled_bed(ctx: GpuContext, moisture: Option<Value>, side: f64, count: usize) -> f64 {
+/// Runs test (a) with the given bead moisture, `count` beads in a square box of `side`, the
+/// packing fractions to agree within `tolerance` (relative); returns the CPU's packing fraction.
+fn settled_bed(ctx: GpuContext, moisture: Option<Value>, side: f64, count: usize, tolerance: f64) -> f64 {
     let (x, y) = (side, side);
     let mut walls = sides(x, y);
     walls.push(plane("floor", [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]));
@@ -149,12 +153,13 @@ fn settled_bed(ctx: GpuContext, moisture: Option<Value>, side: f64, count: usize
     let difference = gpu / cpu - 1.0;
     println!(
         "{n} beads settled for {:.2} s ({} steps of {:.2e} s): packing fraction of the slab 0 to {:.1} mm: cpu {cpu:.5}, gpu {gpu:.5}, \
-         difference {:+.3} % (tolerance 0.5 %); kinetic energy left cpu {:.2e} J, gpu {:.2e} J; cpu {cpu_s:.1} s, gpu {gpu_s:.1} s",
+         difference {:+.3} % (tolerance {:.2} %); kinetic energy left cpu {:.2e} J, gpu {:.2e} J; cpu {cpu_s:.1} s, gpu {gpu_s:.1} s",
         last[0].0,
         (world.timing.end_time / world.timing.dt).ceil(),
         world.timing.dt,
         top * 1e3,
         100.0 * difference,
+        100.0 * tolerance,
         kinetic[0],
         kinetic[1]
     );
@@ -166,7 +171,7 @@ fn settled_bed(ctx: GpuContext, moisture: Option<Value>, side: f64, count: usize
         "settled: kinetic energy {} J against m g h = {weight_height:.3e} J",
         kinetic[0]
     );
-    assert!(difference.abs() < 0.005, "{difference}");
+    assert!(difference.abs() < tolerance, "{difference}");
     cpu
 }
 
