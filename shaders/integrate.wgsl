@@ -14,15 +14,18 @@
 @group(0) @binding(6) var<storage, read_write> velocity_residual: array<vec4<f32>>;
 @group(0) @binding(7) var<storage, read_write> position_residual: array<vec4<f32>>;
 
-// a + b with what rounding loses (`cpu::compensated_add`): Knuth's TwoSum. `one` (the sign of dt)
-// keeps the compiler from folding (a + b) - a into b, which would zero the residual.
+// value + step with compensated summation (`cpu::compensated_add`): Knuth's TwoSum of value and
+// step + residual, returning the sum and the new residual, what rounding the sum lost. `one` (the
+// sign of dt) keeps the compiler from folding (a + b) - a into b, which would zero the residual.
 struct CompensatedSum {
     sum: vec3<f32>,
-    lost: vec3<f32>,
+    residual: vec3<f32>,
 }
 
-fn two_sum(a: vec3<f32>, b: vec3<f32>) -> CompensatedSum {
+fn compensated_add(value: vec3<f32>, residual: vec3<f32>, step: vec3<f32>) -> CompensatedSum {
     let one = sign(params.dt);
+    let a = value;
+    let b = step + residual;
     let sum = a + b;
     let b_kept = sum - a * one;
     let a_kept = sum - b_kept * one;
@@ -37,8 +40,8 @@ fn half_kick(i: u32, closing: bool) {
     let mass = velocity[i].w;
     let radius = position[i].w;
     let accel = force[i].xyz / mass + params.gravity;
-    let v = two_sum(velocity[i].xyz, accel * (0.5 * params.dt) + velocity_residual[i].xyz);
-    velocity_residual[i] = vec4<f32>(v.lost, 0.0);
+    let v = compensated_add(velocity[i].xyz, velocity_residual[i].xyz, accel * (0.5 * params.dt));
+    velocity_residual[i] = vec4<f32>(v.residual, 0.0);
     velocity[i] = vec4<f32>(v.sum, mass);
     let inertia = 0.4 * mass * radius * radius;
     let alpha = torque[i].xyz / inertia;
@@ -48,8 +51,8 @@ fn half_kick(i: u32, closing: bool) {
 
 // x ← x + v dt with the residual carrying what rounding x loses (`cpu::drift`).
 fn drift(i: u32) -> vec3<f32> {
-    let x = two_sum(position[i].xyz, velocity[i].xyz * params.dt + position_residual[i].xyz);
-    position_residual[i] = vec4<f32>(x.lost, 0.0);
+    let x = compensated_add(position[i].xyz, position_residual[i].xyz, velocity[i].xyz * params.dt);
+    position_residual[i] = vec4<f32>(x.residual, 0.0);
     return x.sum;
 }
 

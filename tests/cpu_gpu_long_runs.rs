@@ -106,7 +106,7 @@ fn volume_in_slab(z: f64, r: f64, lo: f64, hi: f64) -> f64 {
 #[test]
 fn settled_bed_packing_fraction_agrees_within_the_scatter_of_fills() {
     let Some(ctx) = gpu_or_skip() else { return };
-    settled_bed(ctx, None, 0.12, 3700, 3.0 * 2f64.sqrt() * 0.0023);
+    settled_bed(ctx, None, 0.12, 3700, three_sigma_of_two_draws(0.0023));
 }
 
 /// (a) again with moist beads (1 wt %, Willett bridges, 20 µm asperities) in a box of 105 mm
@@ -116,8 +116,13 @@ fn settled_bed_packing_fraction_agrees_within_the_scatter_of_fills() {
 fn moist_settled_bed_packing_fraction_agrees_within_the_scatter_of_fills() {
     let Some(ctx) = gpu_or_skip() else { return };
     let moisture = json!({"water_content_wt_pct": 1.0, "contact_angle_deg": 10.0, "asperity_height": 2e-5});
-    let fraction = settled_bed(ctx, Some(moisture), 0.105, 2830, 3.0 * 2f64.sqrt() * 0.0037);
+    let fraction = settled_bed(ctx, Some(moisture), 0.105, 2830, three_sigma_of_two_draws(0.0037));
     println!("moist bed packing fraction (cpu) {fraction:.5}");
+}
+
+/// Three standard deviations of the difference of two independent draws each scattered by `sigma`.
+fn three_sigma_of_two_draws(sigma: f64) -> f64 {
+    3.0 * 2f64.sqrt() * sigma
 }
 
 /// Runs test (a) with the given bead moisture, `count` beads in a square box of `side`, the
@@ -293,8 +298,9 @@ fn mean_and_deviation(values: &[f64]) -> (f64, f64) {
     (mean, (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt())
 }
 
-/// Fills the CPU drains to set the scatter of test (c).
+/// Fills the CPU drains to set the scatter of test (c), and the fill of the GPU's drain.
 const DRAIN_FILLS: u64 = 8;
+const GPU_DRAIN_FILL: u64 = 5;
 
 /// (c) A bin of 1,500 beads, poured from a random loose fill onto a floor (STL) with a 50 mm
 /// square orifice in a 100 mm square, drains through it and out of the domain's −z face until
@@ -323,7 +329,7 @@ fn draining_bin_outflow_lies_within_the_scatter_of_drains() {
         rates.push(rate);
         cpu_seconds += seconds;
     }
-    let world = draining_bin(5);
+    let world = draining_bin(GPU_DRAIN_FILL);
     let total = world.initial.total_mass();
     let mut gpu = GpuStepper::new(ctx, world.clone(), initial_state(&world)).expect("the GPU takes the case");
     let ((gpu_end, gpu_rate), gpu_seconds) = sampled(&mut gpu, &world);
@@ -331,7 +337,7 @@ fn draining_bin_outflow_lies_within_the_scatter_of_drains() {
     let sigmas = |gpu: f64, mean: f64, sigma: f64| (gpu - mean) / sigma;
     println!(
         "{} beads, {total:.4} kg; cpu over {DRAIN_FILLS} fills: {end_mean:.5} kg out (σ {:.2} %), {rate_mean:.4} kg/s (σ {:.2} %); \
-         gpu, fill 5: {gpu_end:.5} kg ({:+.2} σ), {gpu_rate:.4} kg/s ({:+.2} σ); cpu {cpu_seconds:.1} s, gpu {gpu_seconds:.1} s",
+         gpu, fill {GPU_DRAIN_FILL}: {gpu_end:.5} kg ({:+.2} σ), {gpu_rate:.4} kg/s ({:+.2} σ); cpu {cpu_seconds:.1} s, gpu {gpu_seconds:.1} s",
         world.initial.len(),
         100.0 * end_sigma / end_mean,
         100.0 * rate_sigma / rate_mean,
