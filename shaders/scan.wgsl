@@ -3,7 +3,11 @@
 // llvmpipe's loop budget breaks). `scan_blocks` scans each block of SCAN_BLOCK values in workgroup
 // memory and writes the block's total to `block_sums`; the host scans the block sums the same way
 // (recursively, one level per factor of SCAN_BLOCK), then `add_block_offsets` adds each block's
-// scanned offset. Every invocation loops SCAN_PER_THREAD + log2(SCAN_THREADS) times at most.
+// scanned offset. Within a block each thread scans SCAN_PER_THREAD consecutive values and one
+// thread the SCAN_THREADS thread sums: four barriers in all, where a Hillis-Steele scan of the
+// thread sums takes two a doubling (llvmpipe runs a barrier by switching every invocation's
+// coroutine: the settle's 50,625 spheres, 100 steps, 15.7-17.8 s against 16.8-18.4 s). An
+// invocation loops 4 SCAN_PER_THREAD + SCAN_THREADS = 128 times at most.
 // Block b is workgroup `wid.x + wid.y * groups.x` (2D beyond 65,535 workgroups).
 
 struct ScanParams {
@@ -13,8 +17,8 @@ struct ScanParams {
     _pad2: u32,
 }
 
-const SCAN_THREADS: u32 = 256u;
-const SCAN_PER_THREAD: u32 = 4u;
+const SCAN_THREADS: u32 = 64u;
+const SCAN_PER_THREAD: u32 = 16u;
 const SCAN_BLOCK: u32 = 1024u; // SCAN_THREADS * SCAN_PER_THREAD
 
 @group(0) @binding(0) var<uniform> scan: ScanParams;
@@ -24,7 +28,7 @@ const SCAN_BLOCK: u32 = 1024u; // SCAN_THREADS * SCAN_PER_THREAD
 var<workgroup> tile: array<u32, SCAN_BLOCK>;
 var<workgroup> partial: array<u32, SCAN_THREADS>;
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(64)
 fn scan_blocks(
     @builtin(local_invocation_index) lid: u32,
     @builtin(workgroup_id) wid: vec3<u32>,
@@ -50,19 +54,22 @@ fn scan_blocks(
         tile[t] = sum;
         sum += v;
     }
-    // Inclusive scan of the thread sums (Hillis-Steele).
+    // One thread scans the thread sums (exclusive) and writes the block's total.
     partial[lid] = sum;
     workgroupBarrier();
-    for (var offset = 1u; offset < SCAN_THREADS; offset <<= 1u) {
-        var add = 0u;
-        if lid >= offset {
-            add = partial[lid - offset];
+    if lid == 0u {
+        var running = 0u;
+        for (var t = 0u; t < SCAN_THREADS; t++) {
+            let v = partial[t];
+            partial[t] = running;
+            running += v;
         }
-        workgroupBarrier();
-        partial[lid] += add;
-        workgroupBarrier();
+        if base < scan.n {
+            block_sums[block] = running;
+        }
     }
-    let before = partial[lid] - sum;
+    workgroupBarrier();
+    let before = partial[lid];
     for (var k = 0u; k < SCAN_PER_THREAD; k++) {
         tile[lid * SCAN_PER_THREAD + k] += before;
     }
@@ -73,13 +80,10 @@ fn scan_blocks(
             data[idx] = tile[k * SCAN_THREADS + lid];
         }
     }
-    if lid == SCAN_THREADS - 1u && base < scan.n {
-        block_sums[block] = partial[lid];
-    }
 }
 
 // After the block sums were scanned: data[i] += block_sums[block of i].
-@compute @workgroup_size(256)
+@compute @workgroup_size(64)
 fn add_block_offsets(
     @builtin(local_invocation_index) lid: u32,
     @builtin(workgroup_id) wid: vec3<u32>,

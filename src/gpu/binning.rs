@@ -10,7 +10,7 @@
 use super::context::{GpuContext, WORKGROUP_SIZE, dispatch_size};
 use super::shaders::{SCAN, SCATTER, bin_count};
 
-/// Values per scan block (`SCAN_BLOCK` in scan.wgsl): one workgroup of 256 threads, 4 each.
+/// Values per scan block (`SCAN_BLOCK` in scan.wgsl): one workgroup of 64 threads, 16 each.
 pub const SCAN_BLOCK: u32 = 1024;
 /// Cells of at most this many particles are insertion-sorted by one thread (`SORT_MAX` in
 /// scatter.wgsl); the llvmpipe loop budget would allow 360.
