@@ -7,7 +7,8 @@
 // thread the SCAN_THREADS thread sums: four barriers in all, where a Hillis-Steele scan of the
 // thread sums takes two a doubling (llvmpipe runs a barrier by switching every invocation's
 // coroutine: the settle's 50,625 spheres, 100 steps, 15.7-17.8 s against 16.8-18.4 s). An
-// invocation loops 4 SCAN_PER_THREAD + SCAN_THREADS = 128 times at most.
+// invocation loops 4 SCAN_PER_THREAD + SCAN_THREADS = 128 times at most (133 loop passes,
+// gpu/loop_budget.rs).
 // Block b is workgroup `wid.x + wid.y * groups.x` (2D beyond 65,535 workgroups).
 
 struct ScanParams {

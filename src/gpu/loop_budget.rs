@@ -13,7 +13,7 @@
 //! of lanes from what a case allows: the size ratio (how many small particles fit next to a large
 //! one, touching or held by a liquid bridge), the history slots and the triangles binned to one
 //! cell. The other stages are bounded by
-//! constants: binning (`sort_cells` 33,153 passes, `rank_large` `RANK_MAX` + 1), the scan (29) and
+//! constants: binning (`sort_cells` 33,153 passes, `rank_large` `RANK_MAX` + 1), the scan (133) and
 //! the recorder (`wall_slots` + 1); integration and cell counting have no loops.
 //! `GpuStepper::new` refuses, with what to change, a case whose bound exceeds the adapter's budget.
 
