@@ -31,15 +31,19 @@ impl WallSet {
     /// The wall (index) of the first primitive that a sphere of `radius` at `p` overlaps (its
     /// centre nearer the surface than the radius), with `grid` the binning grid of `wall_cells`
     /// and `radius` within the reach it was binned for: fills and inflows place no particle there.
-    /// A sphere just touching (a lattice laid out from a wall, to within f32 rounding of the
-    /// distance) does not count.
+    /// A sphere just touching (a lattice laid out from a wall) does not count: its distance may
+    /// fall short of the radius by `TOUCHING_TOLERANCE` of it plus what rounding the centre and
+    /// the surface to f32 can take off (`coordinate_rounding`), which at 0.28 m is 1.5 times that
+    /// tolerance of a 2 mm sphere (the bench's settle of 99,225 spheres lost its last rows to it).
     pub fn overlapped_by(&self, grid: &GridSpec, p: Vec3, radius: f32) -> Option<u32> {
         let cell = grid.cell_index(p);
         self.wall_cells
             .cell(cell)
             .iter()
             .map(|&i| &self.primitives[i as usize])
-            .find(|prim| surface_distance(prim, p) < radius * (1.0 - TOUCHING_TOLERANCE))
+            .find(|prim| {
+                surface_distance(prim, p) < radius * (1.0 - TOUCHING_TOLERANCE) - coordinate_rounding(prim, p)
+            })
             .map(|prim| prim.wall)
     }
 }
@@ -442,6 +446,19 @@ pub fn bin_walls(primitives: &[WallPrimitive], grid: &GridSpec, max_radius: f32)
 
 /// Distance from a point to a primitive's surface: the triangle; the whole plane, both sides; the
 /// cylinder's lateral surface between its end circles, inside and out.
+/// A bound on what rounding to f32 takes off `surface_distance`: the centre and the primitive's
+/// points each lie within half an ulp of where they were meant to be, and the distance's own
+/// arithmetic adds a few ulps of the same coordinates; 4 ulps of the largest magnitude.
+fn coordinate_rounding(prim: &WallPrimitive, p: Vec3) -> f32 {
+    let points: &[[f32; 3]] = match prim.kind {
+        PRIMITIVE_PLANE => &[prim.a],
+        PRIMITIVE_TRIANGLE => &[prim.a, prim.b, prim.c],
+        _ => &[prim.a, prim.b, [prim.c[0], 0.0, 0.0]],
+    };
+    let largest = points.iter().fold(p.abs().max_element(), |m, q| m.max(Vec3::from(*q).abs().max_element()));
+    4.0 * f32::EPSILON * largest
+}
+
 fn surface_distance(prim: &WallPrimitive, p: Vec3) -> f32 {
     let (a, b) = (Vec3::from(prim.a), Vec3::from(prim.b));
     match prim.kind {
