@@ -6,7 +6,7 @@
 // scanned offset. Within a block each thread scans SCAN_PER_THREAD consecutive values and one
 // thread the SCAN_THREADS thread sums: four barriers in all, where a Hillis-Steele scan of the
 // thread sums takes two a doubling (llvmpipe runs a barrier by switching every invocation's
-// coroutine: the settle's 50,625 spheres, 100 steps, 15.7-17.8 s against 16.8-18.4 s). An
+// coroutine: on 4,225 spheres, 11,000 cells, the scan took 1.2 ms of a step against 2.1 ms). An
 // invocation loops 4 SCAN_PER_THREAD + SCAN_THREADS = 128 times at most (133 loop passes,
 // gpu/loop_budget.rs).
 // Block b is workgroup `wid.x + wid.y * groups.x` (2D beyond 65,535 workgroups).
@@ -29,7 +29,7 @@ const SCAN_BLOCK: u32 = 1024u; // SCAN_THREADS * SCAN_PER_THREAD
 var<workgroup> tile: array<u32, SCAN_BLOCK>;
 var<workgroup> partial: array<u32, SCAN_THREADS>;
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(SCAN_THREADS)
 fn scan_blocks(
     @builtin(local_invocation_index) lid: u32,
     @builtin(workgroup_id) wid: vec3<u32>,
@@ -84,7 +84,7 @@ fn scan_blocks(
 }
 
 // After the block sums were scanned: data[i] += block_sums[block of i].
-@compute @workgroup_size(64)
+@compute @workgroup_size(SCAN_THREADS)
 fn add_block_offsets(
     @builtin(local_invocation_index) lid: u32,
     @builtin(workgroup_id) wid: vec3<u32>,

@@ -645,8 +645,8 @@ mod tests {
         assert_eq!(BenchSize::Scaled(100_000).particles(), 63 * 63 * 25);
         // The fill places exactly those (world::build's lattice), and the case is the bench case.
         assert_eq!(bench_world(BenchSize::Scaled(10_000)).unwrap().initial.len(), 10_000);
-        // The last rows touch the walls x1 and y1 at 0.2792 m, where f32 rounding exceeds the
-        // touching tolerance of a 2 mm sphere.
+        // The last rows touch the walls x1 and y1 at 0.2792 m, where the f32 centres overlap
+        // the f32 walls by 1.3×10⁻⁵ of their radius (`walls::TOUCHING_TOLERANCE`).
         assert_eq!(bench_world(BenchSize::Scaled(100_000)).unwrap().initial.len(), 99_225);
         assert_eq!(case_text(BenchSize::Settle).unwrap(), CASE);
         // LIGGGHTS' input for the case itself is the case's input, but for the run length and

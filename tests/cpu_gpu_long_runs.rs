@@ -188,7 +188,8 @@ fn settled_bed(ctx: GpuContext, moisture: Option<Value>, side: f64, count: usize
 /// printed too: the heap's impacts make them scatter by a few per cent of the peak. Over 10
 /// inflow seeds the CPU's integral scattered by σ = 0.24 % and its windows by at most 0.58 % of
 /// the largest (measured): 2 % is 5.9 and 2.4 σ of a difference of two unrelated pours, and the
-/// GPU's, from the same seed, parts from the CPU's by rounding only.
+/// GPU's, from the same seed and with the same beads inserted, parts from the CPU's by rounding
+/// only (measured: −0.027 %, −0.142 %).
 #[test]
 fn pour_kinetic_energy_history_agrees_within_two_percent() {
     let Some(ctx) = gpu_or_skip() else { return };

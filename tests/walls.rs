@@ -324,7 +324,7 @@ fn fills_and_inflows_leave_positions_overlapping_walls_empty() {
     no_wall["walls"] = json!([]);
     let lattice = world(&no_wall).initial.position.clone();
     // Touching to within the tolerance counts as clear (f32 rounding of a lattice laid out from a wall).
-    let touching = 1.0 - granflow::world::walls::TOUCHING_TOLERANCE as f64;
+    let touching = 1.0 - granflow::world::walls::TOUCHING_TOLERANCE;
     let clear = lattice.iter().filter(|p| clearance(p.truncate()) >= touching * p.w as f64).count();
     let w = world(&case);
     let placed = &w.initial.position;

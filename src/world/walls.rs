@@ -5,7 +5,7 @@ use crate::case::{CylinderContact, InputError, Transform, Wall, WallShape};
 use crate::grid::{CellLists, GridSpec, bin_pairs};
 use crate::layout::{PRIMITIVE_CYLINDER, PRIMITIVE_PLANE, PRIMITIVE_TRIANGLE, WallPrimitive};
 use crate::physics::wall_geometry::closest_point_on_triangle;
-use glam::{DMat3, DVec3, Vec3};
+use glam::{DMat3, DVec3, Vec3, Vec3A};
 use std::path::Path;
 
 /// A triangle surface for display (VTK) and reports.
@@ -24,26 +24,26 @@ pub struct WallSet {
     pub meshes: Vec<WallMesh>,
 }
 
-/// Relative overlap below which a placed sphere counts as touching a wall, not overlapping it.
-pub const TOUCHING_TOLERANCE: f32 = 1e-5;
+/// Relative overlap below which a placed sphere counts as touching a wall, not overlapping it: a
+/// lattice laid out from a wall touches it to within the f32 rounding of its centres and of the
+/// wall, up to 1.5×10⁻⁵ of a 2 mm radius at 0.28 m from the origin (the bench's 1.3×10⁻⁵) and
+/// 6×10⁻⁵ at 1 m. An overlap this small (0.2 µm for a 2 mm sphere) is harmless.
+pub const TOUCHING_TOLERANCE: f64 = 1e-4;
 
 impl WallSet {
     /// The wall (index) of the first primitive that a sphere of `radius` at `p` overlaps (its
     /// centre nearer the surface than the radius), with `grid` the binning grid of `wall_cells`
     /// and `radius` within the reach it was binned for: fills and inflows place no particle there.
-    /// A sphere just touching (a lattice laid out from a wall) does not count: its distance may
-    /// fall short of the radius by `TOUCHING_TOLERANCE` of it plus what rounding the centre and
-    /// the surface to f32 can take off (`coordinate_rounding`), which at 0.28 m is 1.5 times that
-    /// tolerance of a 2 mm sphere (the bench's settle of 99,225 spheres lost its last rows to it).
+    /// Measured in f64 between the sphere and the walls as the simulation holds them (f32), so
+    /// that only `TOUCHING_TOLERANCE` separates touching from overlapping (in f32 arithmetic the
+    /// bench's settle of 99,225 spheres lost the rows touching its walls at 0.2792 m).
     pub fn overlapped_by(&self, grid: &GridSpec, p: Vec3, radius: f32) -> Option<u32> {
         let cell = grid.cell_index(p);
         self.wall_cells
             .cell(cell)
             .iter()
             .map(|&i| &self.primitives[i as usize])
-            .find(|prim| {
-                surface_distance(prim, p) < radius * (1.0 - TOUCHING_TOLERANCE) - coordinate_rounding(prim, p)
-            })
+            .find(|prim| surface_distance(prim, p.as_dvec3()) < radius as f64 * (1.0 - TOUCHING_TOLERANCE))
             .map(|prim| prim.wall)
     }
 }
@@ -434,7 +434,7 @@ pub fn bin_walls(primitives: &[WallPrimitive], grid: &GridSpec, max_radius: f32)
             for y in lo[1]..=hi[1] {
                 for x in lo[0]..=hi[0] {
                     let cell = grid.linear_index([x, y, z]);
-                    if surface_distance(prim, grid.cell_center(cell)) <= reach {
+                    if surface_distance(prim, grid.cell_center(cell).as_dvec3()) <= reach as f64 {
                         pairs.push((cell, index as u32));
                     }
                 }
@@ -445,25 +445,16 @@ pub fn bin_walls(primitives: &[WallPrimitive], grid: &GridSpec, max_radius: f32)
 }
 
 /// Distance from a point to a primitive's surface: the triangle; the whole plane, both sides; the
-/// cylinder's lateral surface between its end circles, inside and out.
-/// A bound on what rounding to f32 takes off `surface_distance`: the centre and the primitive's
-/// points each lie within half an ulp of where they were meant to be, and the distance's own
-/// arithmetic adds a few ulps of the same coordinates; 4 ulps of the largest magnitude.
-fn coordinate_rounding(prim: &WallPrimitive, p: Vec3) -> f32 {
-    let points: &[[f32; 3]] = match prim.kind {
-        PRIMITIVE_PLANE => &[prim.a],
-        PRIMITIVE_TRIANGLE => &[prim.a, prim.b, prim.c],
-        _ => &[prim.a, prim.b, [prim.c[0], 0.0, 0.0]],
-    };
-    let largest = points.iter().fold(p.abs().max_element(), |m, q| m.max(Vec3::from(*q).abs().max_element()));
-    4.0 * f32::EPSILON * largest
-}
-
-fn surface_distance(prim: &WallPrimitive, p: Vec3) -> f32 {
-    let (a, b) = (Vec3::from(prim.a), Vec3::from(prim.b));
+/// cylinder's lateral surface between its end circles, inside and out. In f64 from the
+/// primitive's f32 points; a triangle's closest point in f32 about `p` (errors of its size).
+fn surface_distance(prim: &WallPrimitive, p: DVec3) -> f64 {
+    let point = |q: [f32; 3]| Vec3::from(q).as_dvec3();
+    let (a, b) = (point(prim.a), point(prim.b));
     match prim.kind {
         PRIMITIVE_TRIANGLE => {
-            closest_point_on_triangle(p.into(), a.into(), b.into(), prim.c.into()).point.distance(p.into())
+            let about_p = |q: DVec3| (q - p).as_vec3a();
+            let q = closest_point_on_triangle(Vec3A::ZERO, about_p(a), about_p(b), about_p(point(prim.c)));
+            q.point.length() as f64
         }
         PRIMITIVE_PLANE => (p - a).dot(b).abs(),
         _ => {
@@ -472,7 +463,7 @@ fn surface_distance(prim: &WallPrimitive, p: Vec3) -> f32 {
             let along = (p - a).dot(axis) / length;
             let radial = (p - a - axis * (along / length)).length();
             let beyond_ends = along - along.clamp(0.0, length);
-            (radial - prim.c[0]).hypot(beyond_ends)
+            (radial - prim.c[0] as f64).hypot(beyond_ends)
         }
     }
 }
