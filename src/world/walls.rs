@@ -496,6 +496,31 @@ mod tests {
         }
     }
 
+    /// A sphere touching a wall to within `TOUCHING_TOLERANCE` is placed, one overlapping it by
+    /// more is not, whatever the coordinates: the bench's wall at 0.2792 m (f32: 1.2e-8 m inside)
+    /// with the lattice centre 0.2772 m (f32: 1.3e-8 m outside), overlapping by 1.3e-5 of the
+    /// radius in f32; and a floor anchored 5000 m away along it, whose anchor's size must not
+    /// widen the tolerance (10 % overlap, and 2e-4 of the radius, are overlaps).
+    #[test]
+    fn touching_spheres_are_placed_and_overlapping_ones_are_not() {
+        let grid = GridSpec::covering(Vec3::ZERO, Vec3::splat(0.3), 0.0044);
+        let plane = |point: [f32; 3], normal: [f32; 3]| WallPrimitive {
+            kind: PRIMITIVE_PLANE,
+            a: point,
+            b: normal,
+            ..Default::default()
+        };
+        let primitives =
+            vec![plane([0.2792, 0.0, 0.0], [-1.0, 0.0, 0.0]), plane([5000.0, 5000.0, 0.0], [0.0, 0.0, 1.0])];
+        let walls = WallSet { wall_cells: bin_walls(&primitives, &grid, 0.002), primitives, meshes: Vec::new() };
+        let (r, x) = (0.002f32, (0.0022 + 62.5 * 0.0044) as f32);
+        assert_eq!(walls.overlapped_by(&grid, Vec3::new(x, 0.1, 0.1), r), None, "touching x1");
+        assert_eq!(walls.overlapped_by(&grid, Vec3::new(x + 4e-7, 0.1, 0.1), r), Some(0), "2e-4 into x1");
+        assert_eq!(walls.overlapped_by(&grid, Vec3::new(0.1, 0.1, r), r), None, "touching the floor");
+        assert_eq!(walls.overlapped_by(&grid, Vec3::new(0.1, 0.1, 0.9 * r), r), Some(0), "10 % into the floor");
+        assert_eq!(walls.overlapped_by(&grid, Vec3::new(0.1, 0.1, r - 4e-7), r), Some(0), "2e-4 into the floor");
+    }
+
     /// Every primitive within reach of a point is listed in the point's cell: random points, a
     /// tilted plane, an inside and an outside cylinder and a triangle, reach 1.5 mm in 4 mm cells.
     #[test]
