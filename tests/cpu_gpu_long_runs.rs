@@ -295,13 +295,6 @@ fn drain_figures(out: &[(f64, f64)]) -> (f64, f64) {
     (drained, (last.1 - first.1) / (last.0 - first.0))
 }
 
-/// Mean and sample standard deviation.
-fn mean_and_deviation(values: &[f64]) -> (f64, f64) {
-    let n = values.len() as f64;
-    let mean = values.iter().sum::<f64>() / n;
-    (mean, (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt())
-}
-
 /// Fills the CPU drains to set the scatter of test (c), and the fill of the GPU's drain.
 const DRAIN_FILLS: u64 = 8;
 const GPU_DRAIN_FILL: u64 = 5;

@@ -68,10 +68,10 @@ const DRAWS: u64 = 3;
 fn moist_heap_stands_steeper_and_more_moisture_steeper_still() {
     let levels = [None, Some(0.2), Some(1.0), Some(5.0)];
     let slopes = levels.map(|wt| (1..=DRAWS).map(|seed| heap_slope(wt, seed)).collect::<Vec<f64>>());
-    let means = slopes.clone().map(|draws| draws.iter().sum::<f64>() / DRAWS as f64);
-    let squares: f64 =
-        slopes.iter().zip(&means).flat_map(|(draws, m)| draws.iter().map(move |x| (x - m).powi(2))).sum();
-    let scatter = (squares / (levels.len() as f64 * (DRAWS as f64 - 1.0))).sqrt();
+    let stats = slopes.each_ref().map(|draws| mean_and_deviation(draws));
+    let means = stats.map(|(mean, _)| mean);
+    // Pooled over the levels, each of DRAWS heaps: the root of the mean variance.
+    let scatter = (stats.iter().map(|(_, deviation)| deviation * deviation).sum::<f64>() / levels.len() as f64).sqrt();
     let margin = 2.0 * scatter * (2.0 / DRAWS as f64).sqrt();
     println!(
         "tan α over {DRAWS} fills: dry {:.3}, 0.2 / 1 / 5 wt % {:.3} / {:.3} / {:.3}; one heap's scatter {scatter:.3}, \

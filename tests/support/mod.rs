@@ -89,6 +89,13 @@ pub fn rel(a: f64, b: f64) -> f64 {
     (a / b - 1.0).abs()
 }
 
+/// Mean and sample standard deviation of draws of a statistical quantity.
+pub fn mean_and_deviation(values: &[f64]) -> (f64, f64) {
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    (mean, (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt())
+}
+
 /// Triangles as an ASCII STL; returns the file path (in a fresh temporary directory named after
 /// `tag`, one per call: tests running in parallel threads of one process must not rewrite each
 /// other's file).
