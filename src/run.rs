@@ -321,9 +321,11 @@ pub fn run_case(case_path: &Path, out_dir: &Path, opts: &RunOptions) -> Result<R
             let _ = std::fs::remove_file(out_dir.join(file));
         }
         remove_vtk_outputs(&out_dir.join("vtk"))?;
+        // Emptied, `vtk/` goes too: the new run makes it again, and removes it if it fails.
+        let _ = std::fs::remove_dir(out_dir.join("vtk"));
         crate::output::atomic::remove_stale_temp_files(out_dir)?;
     }
-    let created = !out_dir.exists();
+    let made = missing_directories(&out_dir.join("vtk"));
     std::fs::create_dir_all(out_dir.join("vtk"))
         .with_context(|| format!("--out {}: cannot create the output directory there", out_dir.display()))?;
     let started = (|| {
@@ -342,23 +344,27 @@ pub fn run_case(case_path: &Path, out_dir: &Path, opts: &RunOptions) -> Result<R
     })();
     if started.is_err() && !out_dir.join(CHECKPOINT).exists() {
         // Failed before its first checkpoint: nothing to resume, so leave no half-written run.
-        remove_unstarted_run(out_dir, created);
+        remove_unstarted_run(out_dir, &made);
     }
     started
 }
 
+/// `path` and those of its ancestors that do not exist, deepest first.
+fn missing_directories(path: &Path) -> Vec<PathBuf> {
+    path.ancestors().take_while(|dir| !dir.as_os_str().is_empty() && !dir.exists()).map(Path::to_path_buf).collect()
+}
+
 /// Removes what a run that failed before its first checkpoint wrote in `out_dir`, and the
-/// directory itself if the run `created` it and nothing else is in it.
-fn remove_unstarted_run(out_dir: &Path, created: bool) {
+/// directories it `made` (deepest first) where nothing else is in them.
+fn remove_unstarted_run(out_dir: &Path, made: &[PathBuf]) {
     for file in [CASE_COPY, "timeseries.csv", "log.txt", "particles.pvd", RUN_RECORD] {
         let _ = std::fs::remove_file(out_dir.join(file));
     }
     let _ = remove_vtk_outputs(&out_dir.join("vtk"));
     let _ = crate::output::atomic::remove_stale_temp_files(out_dir);
-    if created {
+    for dir in made {
         // Only empty directories go: remove_dir refuses any other.
-        let _ = std::fs::remove_dir(out_dir.join("vtk"));
-        let _ = std::fs::remove_dir(out_dir);
+        let _ = std::fs::remove_dir(dir);
     }
 }
 
@@ -462,6 +468,25 @@ fn read_rows_until(path: &Path, header: &[String], time: f64) -> Result<Vec<Vec<
     Ok(rows)
 }
 
+/// When a schedule k × `interval` (k = 1, 2, …) next falls due after `time`, a time of a step:
+/// half a step before its next point, so that the step nearest the point takes it. Reckoned from
+/// the time, not from a count, so a run resumed with another interval (outputs or checkpoints
+/// edited in its case) keeps to the new schedule, and a run resumed from a checkpoint off the
+/// schedule (`--until`, Ctrl-C) returns to it.
+fn next_on_schedule(time: f64, interval: f64, dt: f64) -> f64 {
+    let due_from = |k: f64| k * interval - 0.5 * dt;
+    // An estimate, settled with the very comparison the run makes (`time >= due_from(k)`), so
+    // that rounding at a point half a step from `time` can neither take it twice nor skip it.
+    let mut k = ((time + 0.5 * dt) / interval).floor().max(0.0) + 1.0;
+    while k > 1.0 && due_from(k - 1.0) > time {
+        k -= 1.0;
+    }
+    while time >= due_from(k) {
+        k += 1.0;
+    }
+    due_from(k)
+}
+
 /// Runs `stepper` (with the line saying why it was chosen) on `world` to the end time or
 /// `--until`, writing the outputs into `out_dir`.
 fn drive(
@@ -518,7 +543,8 @@ fn drive(
     let start_step = stepper.state().step;
     let mut particle_steps = 0u64;
     let mut totals = progress.totals.clone();
-    let mut next_checkpoint = stepper.state().time + world.timing.checkpoint_interval;
+    let checkpoint_interval = world.timing.checkpoint_interval;
+    let mut next_checkpoint = next_on_schedule(stepper.state().time, checkpoint_interval, dt);
     // Slot overflows already reported (on resume: those of the run before).
     let mut reported_overflow = stepper.state().overflow;
     let output = |stepper: &mut dyn Stepper,
@@ -565,10 +591,11 @@ fn drive(
         progress.frame_times.push(s.time);
         Ok(())
     };
-    // Frames follow a fixed schedule k × output_interval, each at the step nearest it (the first
-    // within half a step).
-    let next_output =
-        |p: &Progress| (p.frame_times.len() - p.unscheduled_frames) as f64 * world.timing.output_interval - 0.5 * dt;
+    // Frames follow the schedule k × output_interval after the last one written.
+    let next_output = |p: &Progress| match p.frame_times.last() {
+        Some(&last) => next_on_schedule(last, world.timing.output_interval, dt),
+        None => -0.5 * dt,
+    };
     if progress.frame_times.is_empty() {
         output(stepper.as_mut(), &mut totals, &mut progress, &mut series, &mut pvd)?;
         // A checkpoint at the start too: a run stopped before its first interval can be resumed.
@@ -609,9 +636,9 @@ fn drive(
                 return Err(stopped(&mut log, out_dir, &blowup));
             }
         }
-        if time >= next_checkpoint - 0.5 * dt {
+        if time >= next_checkpoint {
             save_checkpoint(out_dir, &world, stepper.as_mut(), &mut progress, &mut totals, &mut log)?;
-            next_checkpoint += world.timing.checkpoint_interval;
+            next_checkpoint = next_on_schedule(time, checkpoint_interval, dt);
         }
         if opts.stop_request.as_ref().is_some_and(|r| r.load(Ordering::Relaxed)) {
             bar.abandon();
@@ -633,7 +660,6 @@ fn drive(
     let written = progress.frame_times.last().is_some_and(|&t| t >= time - 0.5 * dt);
     if time >= world.timing.end_time - 0.5 * dt && !written {
         output(stepper.as_mut(), &mut totals, &mut progress, &mut series, &mut pvd)?;
-        progress.unscheduled_frames += 1;
     }
     save_checkpoint(out_dir, &world, stepper.as_mut(), &mut progress, &mut totals, &mut log)?;
     let wall_seconds = started.elapsed().as_secs_f64();
@@ -720,4 +746,52 @@ pub fn summary_text(s: &RunSummary) -> String {
         s.totals.impacts,
         s.totals.dissipated()
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::next_on_schedule;
+
+    /// The steps a schedule of `interval` takes over `steps` steps of `dt` from `start`, as `drive`
+    /// takes them: a step whose time reaches the point due takes it, and the next point is
+    /// reckoned from that time.
+    fn taken(start: f64, interval: f64, dt: f64, steps: u64) -> Vec<u64> {
+        let mut due = next_on_schedule(start, interval, dt);
+        let mut taken = Vec::new();
+        for n in 1..=steps {
+            let time = start + n as f64 * dt;
+            if time >= due {
+                taken.push(n);
+                due = next_on_schedule(time, interval, dt);
+            }
+        }
+        taken
+    }
+
+    #[test]
+    fn a_schedule_takes_the_step_nearest_each_point_once() {
+        // 10 steps an interval: steps 10, 20, 30.
+        assert_eq!(taken(0.0, 0.01, 0.001, 35), [10, 20, 30]);
+        // Points half a step from a step (10.5 steps an interval): each taken once, at one of
+        // the two steps nearest it, never twice, however the comparison rounds.
+        let steps = taken(0.0, 0.0105, 0.001, 100);
+        assert_eq!(steps.len(), 9, "{steps:?}");
+        for (k, &n) in steps.iter().enumerate() {
+            let point = (k + 1) as f64 * 10.5;
+            assert!((n as f64 - point).abs() <= 0.5, "step {n} for the point at {point} steps");
+        }
+    }
+
+    #[test]
+    fn a_resumed_schedule_keeps_to_its_points() {
+        let dt = 1e-5;
+        // Resumed at 0.077 s, off a checkpoint interval of 0.03 s: next at 0.09 s, not 0.107 s.
+        assert!((next_on_schedule(0.077, 0.03, dt) - (0.09 - 0.5 * dt)).abs() < 1e-12);
+        // The last frame at 0.05 s, the interval edited from 0.01 s to 0.005 s or 0.02 s:
+        // the next frame at 0.055 s or 0.06 s.
+        assert!((next_on_schedule(0.05, 0.005, dt) - (0.055 - 0.5 * dt)).abs() < 1e-12);
+        assert!((next_on_schedule(0.05, 0.02, dt) - (0.06 - 0.5 * dt)).abs() < 1e-12);
+        // A frame taken half a step early, at the step nearest the point, is that point's.
+        assert!((next_on_schedule(0.05 - 0.4 * dt, 0.01, dt) - (0.06 - 0.5 * dt)).abs() < 1e-12);
+    }
 }

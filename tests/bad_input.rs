@@ -1803,6 +1803,44 @@ fn a_run_failing_before_its_first_checkpoint_leaves_no_run() {
     assert_eq!(std::fs::read_to_string(out.join("notes.txt")).unwrap(), "the user's own notes");
 }
 
+/// `granflow` under a file-size limit of 4 KiB (`ulimit -f 8`, SIGXFSZ ignored), which fails the
+/// first write larger than that: the frame or the checkpoint at the start.
+fn granflow_with_small_files(args: &[&str]) -> Output {
+    Command::new("sh")
+        .args(["-c", "trap '' XFSZ; ulimit -f 8; exec \"$0\" \"$@\"", env!("CARGO_BIN_EXE_granflow")])
+        .args(args)
+        .output()
+        .expect("start the granflow binary under sh")
+}
+
+/// A run into a new directory that fails before its first checkpoint removes the directories it
+/// made, `vtk/` and the parents of a nested `--out` included; one that fails after `--overwrite`
+/// cleared an earlier run leaves the directory empty, so the same command runs there again. Both
+/// used to leave an empty `vtk/`, which made every later run there refuse the directory.
+#[test]
+fn a_run_failing_before_its_first_checkpoint_removes_the_directories_it_made() {
+    let s = Scratch::new("a_run_failing_before_its_first_checkpoint_removes_the_directories_it_made");
+    let case_path = s.case(&base_case());
+    let case_arg = case_path.to_str().unwrap();
+    let nested = s.dir.join("nest").join("a").join("b");
+    let o = granflow_with_small_files(&run_args(case_arg, nested.to_str().unwrap()));
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o.stderr));
+    assert!(text(&o.stderr).contains("File too large"), "{}", text(&o.stderr));
+    assert!(!s.dir.join("nest").exists(), "the failed run left the directories it made");
+
+    let out = s.out();
+    let args = run_args(case_arg, out.to_str().unwrap());
+    let o = granflow(&args);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let overwrite = [&args[..], &["--overwrite"]].concat();
+    let o = granflow_with_small_files(&overwrite);
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o.stderr));
+    let left: Vec<_> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert!(left.is_empty(), "the failed --overwrite left {left:?}");
+    let o = granflow(&args);
+    assert!(o.status.success(), "the directory was refused after the failed run:\n{}", text(&o.stderr));
+}
+
 /// ASCII STL as exporters write it loads as the plain file does (the same primitives and
 /// wall-cell entries in `check`): after a UTF-8 byte-order mark, after blank lines, in upper case,
 /// with a `solid` name longer than the 4,096 bytes the format test once looked at; and the case

@@ -388,6 +388,79 @@ fn the_last_state_is_written_off_the_schedule() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// Sets `time.<field>` in the run's copy of the case (`DIR/case.json`), as a user may before a resume.
+fn edit_time_in_copy(out: &Path, field: &str, value: f64) {
+    let copy = out.join("case.json");
+    let mut case: Value = serde_json::from_str(&std::fs::read_to_string(&copy).unwrap()).unwrap();
+    case["time"][field] = json!(value);
+    std::fs::write(&copy, serde_json::to_string_pretty(&case).unwrap()).unwrap();
+}
+
+/// A run stopped off the output schedule (`--until 0.027`) and resumed after its end was set to
+/// that time writes its last row without a step, from the checkpoint: the row holds the last
+/// contact pass's elastic energy and deepest overlap, as the uninterrupted run's does (the
+/// checkpoint used to lack them, and the row said 0 for both). Time series byte for byte.
+#[test]
+fn a_run_resumed_at_its_end_writes_the_last_contact_pass() {
+    let dir = scratch("resumed-at-end");
+    let mut case = dropped_beads();
+    case["time"]["end_time"] = json!(0.027);
+    let case = write_case(&dir, &case);
+    let (straight, split) = (dir.join("straight"), dir.join("split"));
+    let run = |out: &Path, extra: &[&str]| {
+        granflow(
+            &[&["run", case.to_str().unwrap(), "--out", out.to_str().unwrap(), "--backend", "cpu"], extra].concat(),
+        )
+    };
+    let (ok, _, e) = run(&straight, &[]);
+    assert!(ok, "{e}");
+    assert!(last_value(&straight.join("timeseries.csv"), "elastic_energy_J") > 0.0, "the beads rest on the floor");
+    let (ok, _, e) = run(&split, &["--until", "0.02"]);
+    assert!(ok, "{e}");
+    edit_time_in_copy(&split, "end_time", 0.04);
+    let (ok, _, e) = granflow(&["run", "--resume", split.to_str().unwrap(), "--until", "0.027", "--backend", "cpu"]);
+    assert!(ok, "{e}");
+    edit_time_in_copy(&split, "end_time", 0.027);
+    let (ok, _, e) = granflow(&["run", "--resume", split.to_str().unwrap(), "--backend", "cpu"]);
+    assert!(ok, "{e}");
+    let (a, b) = [&straight, &split].map(|out| std::fs::read_to_string(out.join("timeseries.csv")).unwrap()).into();
+    assert!(a == b, "the resumed time series differs from the uninterrupted one:\n{a}\n{b}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// An output interval edited before a resume holds from the last frame on: 0.01 s to 0.02 s,
+/// then 0.005 s to 0.04 s gives rows at 0, 0.01, 0.02, 0.025, ..., 0.04 s (each within half a
+/// step). The schedule used to count the frames already written in the new interval, and wrote
+/// five rows on consecutive steps after the resume.
+#[test]
+fn an_output_interval_edited_before_a_resume_holds_from_the_last_frame() {
+    let dir = scratch("interval-edited");
+    let case = write_case(&dir, &dropped_beads());
+    let out = dir.join("out");
+    let (ok, _, e) = granflow(&[
+        "run",
+        case.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--until",
+        "0.02",
+        "--backend",
+        "cpu",
+    ]);
+    assert!(ok, "{e}");
+    edit_time_in_copy(&out, "output_interval", 0.005);
+    let (ok, _, e) = granflow(&["run", "--resume", out.to_str().unwrap(), "--backend", "cpu"]);
+    assert!(ok, "{e}");
+    let times = &columns(&out.join("timeseries.csv"))["time_s"];
+    let expected = [0.0, 0.01, 0.02, 0.025, 0.03, 0.035, 0.04];
+    assert_eq!(times.len(), expected.len(), "rows at {times:?}");
+    let dt = 8.1837e-6; // granflow check: 0.02 of the contact duration
+    for (t, e) in times.iter().zip(expected) {
+        assert!((t - e).abs() <= 0.5 * dt, "rows at {times:?}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 /// `--overwrite` replaces what the earlier run wrote, a stale frame beyond the new run's included,
 /// and nothing of the user's: a file of their own in `vtk/` stays.
 #[test]

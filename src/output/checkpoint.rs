@@ -41,9 +41,13 @@ struct Header {
     totals: Totals,
     /// Simulated times of the frames written so far, so outputs continue their series.
     frame_times: Vec<f64>,
-    /// Of them, those off the output schedule (`Progress::unscheduled_frames`).
+    /// The last contact pass's figures, which an output written at the checkpoint's step
+    /// reports (a resumed run that has reached its end writes its last row without a step).
+    /// Absent from checkpoints before them: zero, as those resumed.
     #[serde(default)]
-    unscheduled_frames: usize,
+    max_overlap_ratio: f32,
+    #[serde(default)]
+    elastic_energy: f64,
 }
 
 /// What a resumed run needs besides the state.
@@ -52,9 +56,6 @@ pub struct Progress {
     pub totals: Totals,
     /// Times of the output frames written so far (frame k is `particles_k.vtp`).
     pub frame_times: Vec<f64>,
-    /// How many of them are off the output schedule: the last state of a run whose end time is
-    /// no multiple of the output interval (a run resumed beyond it keeps to the schedule).
-    pub unscheduled_frames: usize,
 }
 
 pub fn write(
@@ -78,7 +79,8 @@ pub fn write(
         overflow: state.overflow,
         totals: progress.totals.clone(),
         frame_times: progress.frame_times.clone(),
-        unscheduled_frames: progress.unscheduled_frames,
+        max_overlap_ratio: state.max_overlap_ratio,
+        elastic_energy: state.elastic_energy,
     };
     let json = serde_json::to_vec(&header).map_err(io::Error::other)?;
     let p = &state.particles;
@@ -181,15 +183,8 @@ pub fn read(path: &Path, contact_slots: usize, wall_slots: usize) -> io::Result<
         inserted_count: header.inserted_count,
         outflow: header.outflow,
         overflow: header.overflow,
-        max_overlap_ratio: 0.0,
-        elastic_energy: 0.0,
+        max_overlap_ratio: header.max_overlap_ratio,
+        elastic_energy: header.elastic_energy,
     };
-    Ok((
-        state,
-        Progress {
-            totals: header.totals,
-            frame_times: header.frame_times,
-            unscheduled_frames: header.unscheduled_frames,
-        },
-    ))
+    Ok((state, Progress { totals: header.totals, frame_times: header.frame_times }))
 }

@@ -55,11 +55,23 @@ pub struct InflowProgress {
     pub inserted_count: u64,
     pub rng: Rng,
     pub shortfall_reported: bool,
+    /// The diameter of a particle no position was found for: the next insertion tries the same
+    /// size (passing over sizes that are hard to place would bias the distribution towards the
+    /// small ones) at fresh positions (retrying the same ones, a region partly blocked by a wall
+    /// could stall for good). Absent from checkpoints before it: none.
+    #[serde(default)]
+    pub pending_diameter: Option<f64>,
 }
 
 impl InflowProgress {
     pub fn new(source: &InflowSource) -> Self {
-        InflowProgress { inserted_mass: 0.0, inserted_count: 0, rng: Rng::new(source.seed), shortfall_reported: false }
+        InflowProgress {
+            inserted_mass: 0.0,
+            inserted_count: 0,
+            rng: Rng::new(source.seed),
+            shortfall_reported: false,
+            pending_diameter: None,
+        }
     }
 }
 
@@ -255,13 +267,16 @@ pub fn feed(
         let kind = &kinds[source.kind];
         while source.behind(prog, time) {
             let mut rng = prog.rng;
-            let diameter = kind.size.sample(&mut rng);
+            let diameter = prog.pending_diameter.take().unwrap_or_else(|| kind.size.sample(&mut rng));
             let radius = 0.5 * diameter;
             let placed = (0..PLACEMENT_ATTEMPTS)
                 .map(|_| source.sample_position(&mut rng, radius))
                 .find(|p| !overlap.overlaps(*p, radius) && !overlaps_wall(*p, radius));
-            let Some(position) = placed else { break };
             prog.rng = rng;
+            let Some(position) = placed else {
+                prog.pending_diameter = Some(diameter);
+                break;
+            };
             let spread = source.velocity_spread;
             let jitter = DVec3::new(rng.range(-spread, spread), rng.range(-spread, spread), rng.range(-spread, spread));
             prog.rng = rng;
@@ -302,8 +317,12 @@ pub fn random_fill(
     let mut overlap = OverlapIndex::new(max_d);
     let mut out = Vec::with_capacity(count);
     let mut failures = 0;
+    // The radius of the next particle, kept until it is placed: a size drawn again after each
+    // rejection favours the small sizes, which are rejected less (2 and 8 mm spheres at half the
+    // mass each filled a box with 3 % of the mass in 8 mm ones).
+    let mut next_radius = None;
     while out.len() < count && failures < 1000 {
-        let r = 0.5 * kind.size.sample(&mut rng);
+        let r = *next_radius.get_or_insert_with(|| 0.5 * kind.size.sample(&mut rng));
         let lo = min + DVec3::splat(r);
         let hi = (max - DVec3::splat(r)).max(lo);
         let p = DVec3::new(rng.range(lo.x, hi.x), rng.range(lo.y, hi.y), rng.range(lo.z, hi.z));
@@ -312,6 +331,7 @@ pub fn random_fill(
             continue;
         }
         failures = 0;
+        next_radius = None;
         overlap.insert(p, r);
         out.push(kind.particle(p.as_vec3(), r as f32, velocity));
     }
@@ -354,4 +374,69 @@ pub fn lattice_fill(
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::case::{DiscreteSize, SizeDistribution};
+
+    fn kind(size: SizeDistribution) -> ParticleKind {
+        ParticleKind { name: "ore".into(), material: 0, size, density: 2500.0, liquid_fraction: 0.0 }
+    }
+
+    /// 2 and 8 mm spheres at half the mass each: by count, one sphere in 65 is an 8 mm one
+    /// ((0.5/8³) / (0.5/8³ + 0.5/2³)). Forty random fills of 5,000 spheres in a 0.1 m box (3 % of
+    /// its volume) hold 200,000 of them, 3,077 ± 55 large ones (binomial σ); asserted within 4σ.
+    /// Drawing a new size after each rejection, they held a third fewer.
+    #[test]
+    fn random_fills_keep_the_size_distribution() {
+        let sizes = [0.002, 0.008].map(|diameter| DiscreteSize { diameter, mass_fraction: 0.5 });
+        let kind = kind(SizeDistribution::Discrete { sizes: sizes.to_vec() });
+        let (fills, count) = (40u64, 5000usize);
+        let mut large = 0;
+        for seed in 0..fills {
+            let placed = random_fill(&kind, DVec3::ZERO, DVec3::splat(0.1), count, Vec3::ZERO, seed, &|_, _| false);
+            assert_eq!(placed.len(), count, "seed {seed}");
+            large += placed.iter().filter(|p| p.radius > 0.003).count();
+        }
+        let (n, p) = ((fills as usize * count) as f64, 1.0 / 65.0);
+        let (expected, sigma) = (n * p, (n * p * (1.0 - p)).sqrt());
+        assert!(
+            (large as f64 - expected).abs() < 4.0 * sigma,
+            "{large} large spheres, expected {expected:.0} ± {sigma:.0}"
+        );
+    }
+
+    /// An inflow box whose lower 95 % a wall blocks: 30 positions all fail with probability
+    /// 0.95³⁰ = 21 %, and each insertion that fails tries fresh ones the next time (the region is
+    /// emptied between insertions, as particles that fall away leave it). At 100 particles a
+    /// second fed every 10 ms for 2 s, one owed an insertion, it keeps within a few particles of
+    /// its rate: 200 owed, fewer than 10 behind at the end. Retrying the same 30 positions, it
+    /// stalled at its first failure.
+    #[test]
+    fn an_inflow_partly_blocked_by_a_wall_keeps_feeding() {
+        let kinds = [kind(SizeDistribution::Constant { diameter: 0.002 })];
+        let source = InflowSource {
+            kind: 0,
+            shape: InflowShape::Box { min: DVec3::ZERO, max: DVec3::splat(0.1) },
+            rate: FeedRate::CountPerSecond(100.0),
+            start: 0.0,
+            stop: None,
+            total_mass: None,
+            velocity: DVec3::ZERO,
+            velocity_spread: 0.0,
+            seed: 3,
+        };
+        // Centres lie in z from 0.001 to 0.099 m.
+        let blocked = |p: DVec3, _: f64| p.z < 0.001 + 0.95 * 0.098;
+        let mut progress = [InflowProgress::new(&source)];
+        let mut warnings = Vec::new();
+        for step in 1..=200 {
+            let time = step as f64 * 0.01;
+            feed(std::slice::from_ref(&source), &mut progress, &kinds, &[], time, 0.002, &blocked, &mut warnings);
+        }
+        let inserted = progress[0].inserted_count;
+        assert!((190..=200).contains(&inserted), "inserted {inserted} of 200");
+    }
 }
