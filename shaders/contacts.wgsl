@@ -142,13 +142,17 @@ fn touching_point(prim: WallPrimitive, x: vec3<f32>, residual: vec3<f32>, radius
         if !cp.found {
             return Touch(vec3<f32>(0.0), 0u, false);
         }
-        let axis = b - a;
-        let radial = -a - axis * (dot(-a, axis) / dot(axis, axis));
-        let inside_contact = prim.c.y > 0.5;
-        if (sqrt(dot(radial, radial)) < cylinder_radius) != inside_contact {
-            return Touch(vec3<f32>(0.0), 0u, false);
+        // The curved surface acts on its contact side only; a rim on either.
+        if cp.feature == FEATURE_FACE {
+            let axis = b - a;
+            let radial = -a - axis * (dot(-a, axis) / dot(axis, axis));
+            let inside_contact = prim.c.y > 0.5;
+            if (sqrt(dot(radial, radial)) < cylinder_radius) != inside_contact {
+                return Touch(vec3<f32>(0.0), 0u, false);
+            }
         }
         offset = cp.point;
+        feature = cp.feature;
     }
     return Touch(offset, feature, dot(offset, offset) < radius * radius);
 }

@@ -52,25 +52,33 @@ fn closest_point_on_plane(p: vec3<f32>, point: vec3<f32>, normal: vec3<f32>) -> 
     return p - normal * dot(p - point, normal);
 }
 
-// The closest point on a cylinder's curved surface; `found` false outside the axis span or on the axis.
+// The closest point of a finite cylinder to p: on its curved surface (FEATURE_FACE) where p projects
+// within the axis span, else on the nearer end's rim (FEATURE_EDGE); `found` false on the axis line.
 struct CylinderPoint {
     point: vec3<f32>,
+    feature: u32,
     found: bool,
 }
 
 fn closest_point_on_cylinder(p: vec3<f32>, a: vec3<f32>, b: vec3<f32>, radius: f32) -> CylinderPoint {
     let axis = b - a;
     let t = dot(p - a, axis) / dot(axis, axis);
-    if !(t >= 0.0 && t <= 1.0) {
-        return CylinderPoint(vec3<f32>(0.0), false);
-    }
     let on_axis = a + axis * t;
     let radial = p - on_axis;
     let distance = sqrt(dot(radial, radial));
     if distance == 0.0 {
-        return CylinderPoint(vec3<f32>(0.0), false);
+        return CylinderPoint(vec3<f32>(0.0), FEATURE_FACE, false);
     }
-    return CylinderPoint(on_axis + radial * (radius / distance), true);
+    var centre = on_axis;
+    var feature = FEATURE_FACE;
+    if t < 0.0 {
+        centre = a;
+        feature = FEATURE_EDGE;
+    } else if t > 1.0 {
+        centre = b;
+        feature = FEATURE_EDGE;
+    }
+    return CylinderPoint(centre + radial * (radius / distance), feature, true);
 }
 
 const F32_EPSILON: f32 = 1.1920929e-7;

@@ -238,14 +238,17 @@ fn touching_point(prim: &WallPrimitive, x: Vec3A, residual: Vec3A, radius: f32) 
         _ => {
             let cylinder_radius = prim.c[0];
             let b = from_centre(prim.b);
-            let q = closest_point_on_cylinder(Vec3A::ZERO, a, b, cylinder_radius)?;
-            let axis = b - a;
-            let radial = -a - axis * ((-a).dot(axis) / axis.length_squared());
-            let inside_contact = prim.c[1] > 0.5;
-            if (radial.length() < cylinder_radius) != inside_contact {
-                return None;
+            let cp = closest_point_on_cylinder(Vec3A::ZERO, a, b, cylinder_radius)?;
+            // The curved surface acts on its contact side only; a rim on either.
+            if cp.feature == FEATURE_FACE {
+                let axis = b - a;
+                let radial = -a - axis * ((-a).dot(axis) / axis.length_squared());
+                let inside_contact = prim.c[1] > 0.5;
+                if (radial.length() < cylinder_radius) != inside_contact {
+                    return None;
+                }
             }
-            (q, FEATURE_FACE)
+            (cp.point, cp.feature)
         }
     };
     if offset.length_squared() < radius * radius { Some((offset, feature)) } else { None }

@@ -61,22 +61,27 @@ pub fn closest_point_on_plane(p: Vec3A, point: Vec3A, normal: Vec3A) -> Vec3A {
     p - normal * (p - point).dot(normal)
 }
 
-/// Closest point on the curved surface of a finite cylinder (axis a→b, radius), or None when p
-/// projects outside the axis span or lies on the axis. The ends are open: a roll feeder's end
-/// plates, where present, are separate walls.
-pub fn closest_point_on_cylinder(p: Vec3A, a: Vec3A, b: Vec3A, radius: f32) -> Option<Vec3A> {
+/// Closest point of a finite cylinder (axis a→b, radius) to p: on its curved surface
+/// (`FEATURE_FACE`) where p projects within the axis span, else on the rim of the nearer end
+/// (`FEATURE_EDGE`); None when p lies on the axis line. The end discs are open: a roll feeder's
+/// end plates, where present, are separate walls.
+pub fn closest_point_on_cylinder(p: Vec3A, a: Vec3A, b: Vec3A, radius: f32) -> Option<ClosestPoint> {
     let axis = b - a;
     let t = (p - a).dot(axis) / axis.length_squared();
-    if !(0.0..=1.0).contains(&t) {
-        return None;
-    }
     let on_axis = a + axis * t;
     let radial = p - on_axis;
     let distance = radial.length();
     if distance == 0.0 {
         return None;
     }
-    Some(on_axis + radial * (radius / distance))
+    let (centre, feature) = if t < 0.0 {
+        (a, FEATURE_EDGE)
+    } else if t > 1.0 {
+        (b, FEATURE_EDGE)
+    } else {
+        (on_axis, FEATURE_FACE)
+    };
+    Some(ClosestPoint { point: centre + radial * (radius / distance), feature })
 }
 
 /// Distance under which two contact points count as one: relative to the particle radius, plus
@@ -127,9 +132,17 @@ mod tests {
     }
 
     #[test]
-    fn cylinder_surface_point() {
-        let q = closest_point_on_cylinder(Vec3A::new(2.0, 0.0, 0.5), Vec3A::ZERO, Vec3A::Z, 0.5).unwrap();
-        assert!((q - Vec3A::new(0.5, 0.0, 0.5)).length() < 1e-7);
-        assert!(closest_point_on_cylinder(Vec3A::new(2.0, 0.0, 1.5), Vec3A::ZERO, Vec3A::Z, 0.5).is_none());
+    fn cylinder_surface_and_rim_points() {
+        let side = closest_point_on_cylinder(Vec3A::new(2.0, 0.0, 0.5), Vec3A::ZERO, Vec3A::Z, 0.5).unwrap();
+        assert!((side.point - Vec3A::new(0.5, 0.0, 0.5)).length() < 1e-7 && side.feature == FEATURE_FACE);
+        // Beyond an end, inside or outside the radius: the nearest point of that end's rim.
+        for (p, rim) in [
+            (Vec3A::new(2.0, 0.0, 1.5), Vec3A::new(0.5, 0.0, 1.0)),
+            (Vec3A::new(0.0, 0.2, -0.3), Vec3A::new(0.0, 0.5, 0.0)),
+        ] {
+            let q = closest_point_on_cylinder(p, Vec3A::ZERO, Vec3A::Z, 0.5).unwrap();
+            assert!((q.point - rim).length() < 1e-7 && q.feature == FEATURE_EDGE, "{p}: {q:?}");
+        }
+        assert!(closest_point_on_cylinder(Vec3A::new(0.0, 0.0, 1.5), Vec3A::ZERO, Vec3A::Z, 0.5).is_none());
     }
 }
