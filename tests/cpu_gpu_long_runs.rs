@@ -95,13 +95,15 @@ fn volume_in_slab(z: f64, r: f64, lo: f64, hi: f64) -> f64 {
     below(hi) - below(lo)
 }
 
-/// (a) 3,700 beads poured from a random loose fill (a quarter solid, up to 70 mm high) into a
+/// (a) 3,700 beads asked of a random loose fill (a quarter solid, up to 70 mm high; it places
+/// 3,540, where 1,000 positions in a row no longer take the 6 mm bead drawn) poured into a
 /// 120 mm square box settle for 0.2 s into a bed ~30 mm (six beads) deep. The packing fraction is
 /// the exact volume of the beads inside the slab from the floor to 60 % of the bed's height at a
 /// packing fraction of 0.6 (the total volume over the box's area), over the slab's volume. Wide
 /// and shallow, so that many beads take part (the realisations differ by less) in few steps (what
 /// lavapipe's time goes by). A settled bed is one draw: over 8 fills the CPU's packing fraction
-/// scattered by σ = 0.23 % (dry) and 0.37 % (moist), so two beds, the CPU's and the GPU's (whose
+/// scattered by σ = 0.23 % (dry) and 0.37 % (moist) (measured with fills that drew a new size
+/// after each rejection), so two beds, the CPU's and the GPU's (whose
 /// trajectories part by rounding), differ by σ √2, and the tolerance is three times that.
 #[test]
 fn settled_bed_packing_fraction_agrees_within_the_scatter_of_fills() {
