@@ -163,7 +163,8 @@ pub struct WallContactSlot {
     pub flags: u32,
     /// Contact point [m].
     pub point: [f32; 3],
-    /// `FEATURE_FACE`, `FEATURE_EDGE` or `FEATURE_VERTEX` (always face for planes, cylinders).
+    /// `FEATURE_FACE`, `FEATURE_EDGE` or `FEATURE_VERTEX` (always face for planes; edge for a
+    /// cylinder's rim).
     pub feature: u32,
 }
 
