@@ -359,6 +359,17 @@ fn columns(csv: &Path) -> std::collections::HashMap<String, Vec<f64>> {
     names.iter().enumerate().map(|(k, n)| (n.to_string(), rows.iter().map(|r| r[k]).collect())).collect()
 }
 
+/// The time series of the `dropped_beads` run in `out` has its rows at `expected`, each within
+/// half a step (8.1837e-6 s, `granflow check`: 0.02 of the contact duration).
+fn assert_rows_at(out: &Path, expected: &[f64]) {
+    let times = &columns(&out.join("timeseries.csv"))["time_s"];
+    assert_eq!(times.len(), expected.len(), "rows at {times:?}");
+    let dt = 8.1837e-6;
+    for (t, e) in times.iter().zip(expected) {
+        assert!((t - e).abs() <= 0.5 * dt, "rows at {times:?}");
+    }
+}
+
 /// A run whose end time is no multiple of the output interval ends with a row and a frame of its
 /// last state; resumed beyond it (the end raised in `DIR/case.json`), the outputs keep to the
 /// schedule: rows at 0, 0.01, 0.02, 0.025 s, then 0.03, 0.04, 0.045 s (each within half a step).
@@ -371,19 +382,10 @@ fn the_last_state_is_written_off_the_schedule() {
     let out = dir.join("out");
     let (ok, _, e) = granflow(&["run", case.to_str().unwrap(), "--out", out.to_str().unwrap(), "--backend", "cpu"]);
     assert!(ok, "{e}");
-    let copy = out.join("case.json");
-    let mut raised: Value = serde_json::from_str(&std::fs::read_to_string(&copy).unwrap()).unwrap();
-    raised["time"]["end_time"] = json!(0.045);
-    std::fs::write(&copy, serde_json::to_string_pretty(&raised).unwrap()).unwrap();
+    edit_time_in_copy(&out, "end_time", 0.045);
     let (ok, _, e) = granflow(&["run", "--resume", out.to_str().unwrap(), "--backend", "cpu"]);
     assert!(ok, "{e}");
-    let times = &columns(&out.join("timeseries.csv"))["time_s"];
-    let expected = [0.0, 0.01, 0.02, 0.025, 0.03, 0.04, 0.045];
-    assert_eq!(times.len(), expected.len(), "rows at {times:?}");
-    let dt = 8.1837e-6; // granflow check: 0.02 of the contact duration
-    for (t, e) in times.iter().zip(expected) {
-        assert!((t - e).abs() <= 0.5 * dt, "rows at {times:?}");
-    }
+    assert_rows_at(&out, &[0.0, 0.01, 0.02, 0.025, 0.03, 0.04, 0.045]);
     assert!(out.join("vtk/particles_000006.vtp").exists() && !out.join("vtk/particles_000007.vtp").exists());
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -451,13 +453,7 @@ fn an_output_interval_edited_before_a_resume_holds_from_the_last_frame() {
     edit_time_in_copy(&out, "output_interval", 0.005);
     let (ok, _, e) = granflow(&["run", "--resume", out.to_str().unwrap(), "--backend", "cpu"]);
     assert!(ok, "{e}");
-    let times = &columns(&out.join("timeseries.csv"))["time_s"];
-    let expected = [0.0, 0.01, 0.02, 0.025, 0.03, 0.035, 0.04];
-    assert_eq!(times.len(), expected.len(), "rows at {times:?}");
-    let dt = 8.1837e-6; // granflow check: 0.02 of the contact duration
-    for (t, e) in times.iter().zip(expected) {
-        assert!((t - e).abs() <= 0.5 * dt, "rows at {times:?}");
-    }
+    assert_rows_at(&out, &[0.0, 0.01, 0.02, 0.025, 0.03, 0.035, 0.04]);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -266,20 +266,18 @@ pub fn feed(
         let mut overlap = OverlapIndex::from_positions(existing, max_diameter, lo, hi);
         let kind = &kinds[source.kind];
         while source.behind(prog, time) {
-            let mut rng = prog.rng;
-            let diameter = prog.pending_diameter.take().unwrap_or_else(|| kind.size.sample(&mut rng));
+            let rng = &mut prog.rng;
+            let diameter = prog.pending_diameter.take().unwrap_or_else(|| kind.size.sample(rng));
             let radius = 0.5 * diameter;
             let placed = (0..PLACEMENT_ATTEMPTS)
-                .map(|_| source.sample_position(&mut rng, radius))
+                .map(|_| source.sample_position(rng, radius))
                 .find(|p| !overlap.overlaps(*p, radius) && !overlaps_wall(*p, radius));
-            prog.rng = rng;
             let Some(position) = placed else {
                 prog.pending_diameter = Some(diameter);
                 break;
             };
             let spread = source.velocity_spread;
             let jitter = DVec3::new(rng.range(-spread, spread), rng.range(-spread, spread), rng.range(-spread, spread));
-            prog.rng = rng;
             overlap.insert(position, radius);
             let particle = kind.particle(position.as_vec3(), radius as f32, (source.velocity + jitter).as_vec3());
             prog.inserted_mass += particle.mass as f64;
