@@ -17,6 +17,7 @@ const FEATURE_DISC: u32 = 3u;
 const WALL_PARTNER: u32 = 0x80000000u;
 const WALL_NEW_CONTACT: u32 = 1u;
 const WALL_TOUCHING: u32 = 2u;
+const WALL_SHARES_BRIDGE: u32 = 4u;
 // Overlap / smaller radius beyond which a run is stopped as blown up (`stepper::BLOWUP_OVERLAP`).
 const BLOWUP_OVERLAP: f32 = 0.05;
 // Threads per workgroup of every 1D kernel (`gpu::context::WORKGROUP_SIZE`).

@@ -165,6 +165,11 @@ fn lies_in_solid(prim: WallPrimitive, x: vec3<f32>, residual: vec3<f32>, point: 
     return distance <= same_point_tolerance(x + point, radius);
 }
 
+// Whether old wall slot `history` (EMPTY_SLOT: none) of the row at `wall_row` holds a bridge.
+fn holds_wall_bridge(wall_row: u32, history: u32) -> bool {
+    return history != EMPTY_SLOT && wall_contacts_old[wall_row + history].bridge_volume > 0.0;
+}
+
 fn wall_contact_radius(prim: WallPrimitive, feature: u32, radius: f32) -> f32 {
     if prim.kind == PRIMITIVE_CYLINDER && feature != FEATURE_DISC {
         let cylinder = prim.c.x;
@@ -499,18 +504,56 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         }
     }
     // A candidate beyond the sphere stays only while its bridge holds; a new touching contact of a
-    // wet pair forms a bridge.
+    // wet pair forms a bridge, unless it shares overlap with a nearer contact that holds one (the
+    // CPU's select_wall_contacts says why).
     var keep: array<bool, 16>;
     var forms: array<bool, 16>;
+    var bridge_from: array<u32, 16>;
+    var defers_bridge: array<bool, 16>;
+    var wedges: array<WedgePoint, 16>;
     for (var a = 0u; a < n_accepted; a += 1u) {
         let cand = candidates[accepted[a]];
-        let table = contact_tables[wall_tables + primitives[cand.primitive].material];
+        let prim = primitives[cand.primitive];
+        let table = contact_tables[wall_tables + prim.material];
         let gap = sqrt(cand.distance2) - radius;
         keep[a] = false;
         forms[a] = false;
+        bridge_from[a] = EMPTY_SLOT;
+        defers_bridge[a] = false;
+        // The deepest wedge this contact shares with a nearer one (shared_wedge_point), where its
+        // point lies in both contacts' walls, as far as the sphere reaches them: in one of each
+        // wall's primitives among the candidates, duplicates too.
+        var wedge = WedgePoint(vec3<f32>(0.0), false);
+        var wedge_with = 0u;
+        if gap < 0.0 {
+            for (var b = 0u; b < a; b += 1u) {
+                let nearer = candidates[accepted[b]];
+                let point = shared_wedge_point(nearer.offset, cand.offset, radius);
+                if !point.found || (wedge.found && dot(point.point, point.point) >= dot(wedge.point, wedge.point)) {
+                    continue;
+                }
+                let nearer_wall = primitives[nearer.primitive].wall;
+                var in_this = false;
+                var in_nearer = false;
+                for (var q = 0u; q < found; q += 1u) {
+                    let other = primitives[candidates[q].primitive];
+                    if (other.wall == prim.wall && !in_this) || (other.wall == nearer_wall && !in_nearer) {
+                        let inside = lies_in_solid(other, x, residual, point.point, radius);
+                        in_this = in_this || (inside && other.wall == prim.wall);
+                        in_nearer = in_nearer || (inside && other.wall == nearer_wall);
+                    }
+                }
+                if in_this && in_nearer {
+                    wedge = point;
+                    wedge_with = b;
+                }
+            }
+        }
+        wedges[a] = wedge;
         if gap < 0.0 {
             keep[a] = true;
-            forms[a] = history_of[a] == EMPTY_SLOT && table.bridge_law != BRIDGE_NONE;
+            defers_bridge[a] = wedge.found && (forms[wedge_with] || holds_wall_bridge(wall_row, history_of[wedge_with]));
+            forms[a] = history_of[a] == EMPTY_SLOT && table.bridge_law != BRIDGE_NONE && !defers_bridge[a];
             if forms[a] {
                 new_bridge_shares += bridge_share(radius, 0.0);
             }
@@ -520,6 +563,38 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         }
         if !keep[a] && history_of[a] != EMPTY_SLOT {
             taken[history_of[a]] = false;
+        }
+    }
+    // A bridge whose contact ended or touches no longer passes to a touching contact of the same
+    // wall whose meniscus was another's and defers to none now.
+    for (var n = 0u; n < old_wall_count; n += 1u) {
+        let ended = wall_contacts_old[wall_row + n];
+        if ended.bridge_volume <= 0.0 {
+            continue;
+        }
+        var holder = EMPTY_SLOT;
+        for (var a = 0u; a < n_accepted; a += 1u) {
+            if keep[a] && history_of[a] == n && holder == EMPTY_SLOT {
+                holder = a;
+            }
+        }
+        if holder != EMPTY_SLOT && candidates[accepted[holder]].distance2 < radius * radius {
+            continue;
+        }
+        for (var a = 0u; a < n_accepted; a += 1u) {
+            let cand = candidates[accepted[a]];
+            if keep[a] && history_of[a] != EMPTY_SLOT
+                    && (wall_contacts_old[wall_row + history_of[a]].flags & WALL_SHARES_BRIDGE) != 0u
+                    && !defers_bridge[a] && !holds_wall_bridge(wall_row, history_of[a]) && bridge_from[a] == EMPTY_SLOT
+                    && cand.distance2 < radius * radius
+                    && primitives[cand.primitive].wall == primitives[ended.primitive].wall {
+                bridge_from[a] = n;
+                taken[n] = true;
+                if holder != EMPTY_SLOT {
+                    keep[holder] = false;
+                }
+                break;
+            }
         }
     }
     // Every bridge formed this step takes its share of the free liquid, scaled down together when
@@ -557,37 +632,14 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         if forms[a] {
             bridge_volume = bridge_share(radius, 0.0) * liquid_scale;
             liquid -= bridge_volume;
+        } else if bridge_from[a] != EMPTY_SLOT {
+            bridge_volume = wall_contacts_old[wall_row + bridge_from[a]].bridge_volume;
         }
         let touching = gap < 0.0;
         var r = ContactResult();
-        // The most this contact shares with a nearer one, taken back (shared_wedge_point; the
-        // CPU's resolve_wall_contacts says why).
-        var wedge = WedgePoint(vec3<f32>(0.0), false);
-        if touching {
-            for (var b = 0u; b < a; b += 1u) {
-                let nearer = candidates[accepted[b]];
-                let point = shared_wedge_point(nearer.offset, cand.offset, radius);
-                if !point.found || (wedge.found && dot(point.point, point.point) >= dot(wedge.point, wedge.point)) {
-                    continue;
-                }
-                // In both contacts' walls, as far as the sphere reaches them: in one of each wall's
-                // primitives among the candidates, duplicates too.
-                let nearer_wall = primitives[nearer.primitive].wall;
-                var in_this = false;
-                var in_nearer = false;
-                for (var q = 0u; q < found; q += 1u) {
-                    let other = primitives[candidates[q].primitive];
-                    if (other.wall == prim.wall && !in_this) || (other.wall == nearer_wall && !in_nearer) {
-                        let inside = lies_in_solid(other, x, residual, point.point, radius);
-                        in_this = in_this || (inside && other.wall == prim.wall);
-                        in_nearer = in_nearer || (inside && other.wall == nearer_wall);
-                    }
-                }
-                if in_this && in_nearer {
-                    wedge = point;
-                }
-            }
-        }
+        // The most this contact shares with a nearer one, taken back (the CPU's
+        // resolve_wall_contacts says why).
+        let wedge = wedges[a];
         var wedge_force = vec3<f32>(0.0);
         var shared_normal_force = 0.0;
         if wedge.found {
@@ -625,7 +677,12 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         let was_touching = wedge.found || (history_of[a] != EMPTY_SLOT && (history.flags & WALL_TOUCHING) != 0u);
         var flags = 0u;
         if touching {
-            flags = WALL_TOUCHING | select(WALL_NEW_CONTACT, 0u, was_touching);
+            // Its meniscus is elsewhere while it defers to a nearer contact, and stays there once
+            // the two have changed places.
+            let meniscus_elsewhere = table.bridge_law != BRIDGE_NONE && bridge_volume <= 0.0
+                && (defers_bridge[a] || (history.flags & WALL_SHARES_BRIDGE) != 0u);
+            flags = WALL_TOUCHING | select(WALL_NEW_CONTACT, 0u, was_touching)
+                | select(0u, WALL_SHARES_BRIDGE, meniscus_elsewhere);
             summary.new_wall_contacts += select(1u, 0u, was_touching);
         }
         wall_contacts_new[wall_row + kept] = WallContactSlot(r.tangential_spring, cand.primitive, r.rolling_torque,

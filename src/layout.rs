@@ -162,7 +162,8 @@ pub struct WallContactSlot {
     /// Total contact force on the particle from this contact in the last step [N].
     pub force: [f32; 3],
     /// `WALL_NEW_CONTACT` in the step the spheres first touched (an impact event for the
-    /// recorders), `WALL_TOUCHING` while they touch (a bridge can hold a slot without touching).
+    /// recorders), `WALL_TOUCHING` while they touch (a bridge can hold a slot without touching),
+    /// `WALL_SHARES_BRIDGE` while its meniscus is a nearer contact's (at a shallow fold).
     pub flags: u32,
     /// Contact point [m].
     pub point: [f32; 3],
@@ -189,6 +190,7 @@ impl Default for WallContactSlot {
 /// `WallContactSlot::flags`.
 pub const WALL_NEW_CONTACT: u32 = 1;
 pub const WALL_TOUCHING: u32 = 2;
+pub const WALL_SHARES_BRIDGE: u32 = 4;
 
 /// What one particle's contacts did in one step: work (particle-particle work split half to each
 /// side), stored elastic energy, the deepest overlap and slot overflows. Mirrors `ContactSummary`.

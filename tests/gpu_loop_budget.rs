@@ -424,8 +424,18 @@ fn modelled_passes(world: &World, p: &Particles, cells: &CellLists, lanes: std::
         + (max_over(&new_row) + 1)
         + (max_over(&|i| old(i).len()) + 1)
         + (max_over(&old_wall) + 1);
+    // Bridges of wall contacts that ended or touch no longer passed on: the old wall row, and for
+    // each of its bridges the accepted contacts, twice at most (the one continuing it, an heir).
+    let old_wall_bridges = |i: usize| {
+        occupied(&p.wall_contacts[i * ws..(i + 1) * ws], |c| c.primitive)
+            .iter()
+            .filter(|c| c.bridge_volume > 0.0)
+            .count()
+    };
+    let passed_on = (max_over(&old_wall) + 1) + max_over(&old_wall_bridges) * 2 * (wsl + 1);
     passes
         + bookkeeping
+        + passed_on
         + (w + 1)
         + w * (wsl + 1)
         + (wsl + 1) * 4

@@ -133,6 +133,9 @@ fn wgsl_constants_match() {
     assert_eq!(value("FEATURE_VERTEX"), FEATURE_VERTEX);
     assert_eq!(value("FEATURE_DISC"), FEATURE_DISC);
     assert_eq!(value("WALL_PARTNER"), WALL_PARTNER);
+    assert_eq!(value("WALL_NEW_CONTACT"), WALL_NEW_CONTACT);
+    assert_eq!(value("WALL_TOUCHING"), WALL_TOUCHING);
+    assert_eq!(value("WALL_SHARES_BRIDGE"), WALL_SHARES_BRIDGE);
     assert_eq!(value("WORKGROUP_SIZE"), granflow::gpu::context::WORKGROUP_SIZE);
     let (_, c) = m.constants.iter().find(|(_, c)| c.name.as_deref() == Some("BLOWUP_OVERLAP")).unwrap();
     assert!(matches!(

@@ -103,18 +103,14 @@ fn a_groove_holds_a_sphere_on_both_faces() {
     assert!(rel(-total.z, weight) < 1e-4 && total.x.abs() < 1e-4 * weight);
 }
 
-/// A mesh of a flat face (x < 0) and one rising at `degrees` beyond a fold along y at x = 0 (each
-/// face 2 × 2 quads of 25 × 50 mm split along a diagonal, a row of edges along y = 0 meeting the
-/// fold at a vertex), of frictionless, undamped linear contacts, and on the flat face at `y`, 3 mm
-/// short of the fold, a sphere resting at its static overlap δ = m g / k and sliding towards the
-/// fold at 0.05 m/s.
+/// The mesh of `concave_fold_triangles`, of frictionless, undamped linear contacts, and on the
+/// flat face at `y`, 3 mm short of the fold, a sphere resting at its static overlap δ = m g / k and
+/// sliding towards the fold at 0.05 m/s.
 fn concave_fold(
     degrees: f64,
     y: f32,
 ) -> (std::sync::Arc<granflow::world::World>, granflow::world::particles::NewParticle) {
-    let rise = 0.05 * degrees.to_radians().tan();
-    let mut fold = parallelogram_triangles([-0.05, -0.05, 0.0], [0.05, 0.0, 0.0], [0.0, 0.1, 0.0], 2);
-    fold.extend(parallelogram_triangles([0.0, -0.05, 0.0], [0.05, 0.0, rise], [0.0, 0.1, 0.0], 2));
+    let fold = concave_fold_triangles(degrees);
     let world = world(&base_case(
         linear_material(FOLD_STIFFNESS, 1.0, 0.0, 0.0),
         [0.0, 0.0, -9.81],

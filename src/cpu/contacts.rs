@@ -354,10 +354,16 @@ struct WallScratch {
     /// The candidates accepted after de-duplication, by index into `candidates`.
     accepted: [usize; MAX_WALL_CANDIDATES],
     /// Per accepted candidate: the old wall slot whose history it continues (`usize::MAX`: none),
-    /// whether it stays in the row, and whether it forms a bridge.
+    /// whether it stays in the row, whether it forms a bridge, the old slot whose bridge it takes
+    /// over (`usize::MAX`: none), whether it shares overlap with a nearer contact that holds a
+    /// bridge (its meniscus is that one's), and the deepest wedge it shares with a nearer
+    /// contact (`deepest_shared_wedge`).
     history_of: [usize; MAX_WALL_CANDIDATES],
     keep: [bool; MAX_WALL_CANDIDATES],
     forms: [bool; MAX_WALL_CANDIDATES],
+    bridge_from: [usize; MAX_WALL_CANDIDATES],
+    defers_bridge: [bool; MAX_WALL_CANDIDATES],
+    wedge: [Option<Vec3A>; MAX_WALL_CANDIDATES],
     /// Per old wall slot: continued by some accepted candidate.
     taken: [bool; MAX_WALL_CANDIDATES],
 }
@@ -373,6 +379,9 @@ impl Default for WallScratch {
             history_of: [usize::MAX; MAX_WALL_CANDIDATES],
             keep: [false; MAX_WALL_CANDIDATES],
             forms: [false; MAX_WALL_CANDIDATES],
+            bridge_from: [usize::MAX; MAX_WALL_CANDIDATES],
+            defers_bridge: [false; MAX_WALL_CANDIDATES],
+            wedge: [None; MAX_WALL_CANDIDATES],
             taken: [false; MAX_WALL_CANDIDATES],
         }
     }
@@ -413,7 +422,19 @@ fn select_wall_contacts(
     let (x, residual, radius) = (body.x, body.residual, body.radius);
     let wall_slots = inp.params.wall_slots as usize;
     let wall_held = old_row.len();
-    let WallScratch { candidates, found: found_out, old, accepted, history_of, keep, forms, taken } = w;
+    let WallScratch {
+        candidates,
+        found: found_out,
+        old,
+        accepted,
+        history_of,
+        keep,
+        forms,
+        bridge_from,
+        defers_bridge,
+        wedge,
+        taken,
+    } = w;
     old[..wall_held].copy_from_slice(old_row);
     let old_wall = &old[..wall_held];
     let wall_table = |prim: &WallPrimitive| inp.wall_params(body.material, prim);
@@ -504,16 +525,25 @@ fn select_wall_contacts(
         }
     }
     // A candidate beyond the sphere stays only while its bridge holds; a new touching contact of
-    // a wet pair forms a bridge.
+    // a wet pair forms a bridge, unless it shares overlap with a nearer contact that holds one:
+    // at a shallow fold the two contacts are one contact (physics.md, section 7), and their
+    // meniscus one meniscus, the nearer one's.
     keep[..n_accepted].fill(false);
     forms[..n_accepted].fill(false);
+    bridge_from[..n_accepted].fill(usize::MAX);
+    defers_bridge[..n_accepted].fill(false);
+    wedge[..n_accepted].fill(None);
+    let own_bridge = |history: usize| history != usize::MAX && old_wall[history].bridge_volume > 0.0;
     for (a, &k) in accepted[..n_accepted].iter().enumerate() {
         let cand = &candidates[k];
         let table = wall_table(&inp.primitives[cand.primitive as usize]);
         let gap = cand.distance2.sqrt() - radius;
         if gap < 0.0 {
             keep[a] = true;
-            forms[a] = history_of[a] == usize::MAX && table.bridge_law != BRIDGE_NONE;
+            let shared = deepest_shared_wedge(inp, body, &candidates[..found], &accepted[..a], cand);
+            wedge[a] = shared.map(|(point, _)| point);
+            defers_bridge[a] = shared.is_some_and(|(_, b)| forms[b] || own_bridge(history_of[b]));
+            forms[a] = history_of[a] == usize::MAX && table.bridge_law != BRIDGE_NONE && !defers_bridge[a];
             if forms[a] {
                 *new_bridge_shares += bridge_share(radius, 0.0);
             }
@@ -525,7 +555,74 @@ fn select_wall_contacts(
             taken[history_of[a]] = false;
         }
     }
+    // A bridge whose contact ended or touches no longer passes to a touching contact of the same
+    // wall whose meniscus was another's (`WALL_SHARES_BRIDGE`) and defers to none now (a sphere
+    // that has crossed a shallow fold): the liquid joins the sphere to the wall where it touches,
+    // rather than stretching from the face it has left until it ruptures.
+    for n in 0..wall_held {
+        if old_wall[n].bridge_volume <= 0.0 {
+            continue;
+        }
+        let holder = (0..n_accepted).find(|&a| keep[a] && history_of[a] == n);
+        if holder.is_some_and(|a| candidates[accepted[a]].distance2 < radius * radius) {
+            continue;
+        }
+        let wall = inp.primitives[old_wall[n].primitive as usize].wall;
+        let heir = (0..n_accepted).find(|&a| {
+            let prim = &inp.primitives[candidates[accepted[a]].primitive as usize];
+            keep[a]
+                && history_of[a] != usize::MAX
+                && old_wall[history_of[a]].flags & WALL_SHARES_BRIDGE != 0
+                && !defers_bridge[a]
+                && !own_bridge(history_of[a])
+                && bridge_from[a] == usize::MAX
+                && candidates[accepted[a]].distance2 < radius * radius
+                && prim.wall == wall
+        });
+        if let Some(a) = heir {
+            bridge_from[a] = n;
+            taken[n] = true;
+            if let Some(holder) = holder {
+                keep[holder] = false;
+            }
+        }
+    }
     n_accepted
+}
+
+/// The deepest wedge a touching contact `cand` shares with one of the nearer accepted contacts
+/// `nearer` (`shared_wedge_point`), as its closest point (offset from the full centre), and that
+/// contact's index in `nearer`. A wedge counts only where its point lies in both contacts'
+/// walls, as far as the sphere reaches them: in one of each wall's primitives among the
+/// `candidates`, duplicates too (near a vertex of a fold the accepted triangle may touch the fold
+/// line only at the vertex, its neighbour along it).
+fn deepest_shared_wedge(
+    inp: &ContactInputs,
+    body: &Body,
+    candidates: &[WallCandidate],
+    nearer: &[usize],
+    cand: &WallCandidate,
+) -> Option<(Vec3A, usize)> {
+    let (x, residual, radius) = (body.x, body.residual, body.radius);
+    let in_wall = |wall: u32, point: Vec3A| {
+        candidates.iter().any(|c| {
+            let prim = &inp.primitives[c.primitive as usize];
+            prim.wall == wall && lies_in_solid(prim, x, residual, point, radius)
+        })
+    };
+    let wall = inp.primitives[cand.primitive as usize].wall;
+    let mut deepest = None::<(Vec3A, usize)>;
+    for (b, &k) in nearer.iter().enumerate() {
+        let other = &candidates[k];
+        if let Some(point) = shared_wedge_point(other.offset, cand.offset, radius)
+            && deepest.is_none_or(|(d, _)| point.length_squared() < d.length_squared())
+            && in_wall(wall, point)
+            && in_wall(inp.primitives[other.primitive as usize].wall, point)
+        {
+            deepest = Some((point, b));
+        }
+    }
+    deepest
 }
 
 /// Wall contacts, second half: resolves the contacts `select_wall_contacts` accepted and kept, in
@@ -545,18 +642,9 @@ fn resolve_wall_contacts(
     liquid: &mut f32,
     summary: &mut ContactSummary,
 ) -> usize {
-    let Body { x, residual, v, omega, radius, mass, material } = *body;
+    let Body { v, omega, radius, mass, material, .. } = *body;
     let dt = inp.params.dt;
-    let WallScratch { candidates, found, old: old_wall, accepted, history_of, keep, forms, .. } = w;
-    // Whether a point lies in the solid of a wall, as far as the sphere reaches it: in one of the
-    // wall's primitives among the candidates, duplicates too (near a vertex of a fold the accepted
-    // triangle may touch the fold line only at the vertex, its neighbour along it).
-    let in_wall = |wall: u32, point: Vec3A| {
-        candidates[..*found].iter().any(|c| {
-            let prim = &inp.primitives[c.primitive as usize];
-            prim.wall == wall && lies_in_solid(prim, x, residual, point, radius)
-        })
-    };
+    let WallScratch { candidates, old: old_wall, accepted, history_of, keep, forms, .. } = w;
     let mut kept = 0usize;
     for (a, &k) in accepted[..n_accepted].iter().enumerate() {
         if !keep[a] {
@@ -572,31 +660,25 @@ fn resolve_wall_contacts(
         let surface = wall_velocity(prim, cand.point);
         let contact_velocity = v + (omega * radius).cross(normal) - surface;
         let r_eff = wall_contact_radius(prim, cand.feature, radius);
-        let bridge_volume = if forms[a] { bridge_share(radius, 0.0) * liquid_scale } else { history.bridge_volume };
+        let bridge_volume = if forms[a] {
+            bridge_share(radius, 0.0) * liquid_scale
+        } else if w.bridge_from[a] != usize::MAX {
+            old_wall[w.bridge_from[a]].bridge_volume
+        } else {
+            history.bridge_volume
+        };
         if forms[a] {
             *liquid -= bridge_volume;
         }
         let touching = gap < 0.0;
         let mut result = ContactResult::default();
-        // The most this contact shares with a nearer one, taken back (`shared_wedge_point`): the
+        // The most this contact shares with a nearer one, taken back (`deepest_shared_wedge`): the
         // normal law at that wedge with the opposite sign, whose force then no longer presses
         // this contact for friction and rolling resistance. The deepest wedge only: where three
         // contacts overlap, each of the farther two would otherwise take the shared part back
         // once more (a wedge is never deeper than its contacts, so the elastic balance never
         // pulls; physics.md, section 7).
-        let mut wedge = None::<Vec3A>;
-        if touching {
-            for &b in &accepted[..a] {
-                let nearer = &candidates[b];
-                if let Some(point) = shared_wedge_point(nearer.offset, cand.offset, radius)
-                    && wedge.is_none_or(|deepest| point.length_squared() < deepest.length_squared())
-                    && in_wall(prim.wall, point)
-                    && in_wall(inp.primitives[nearer.primitive as usize].wall, point)
-                {
-                    wedge = Some(point);
-                }
-            }
-        }
+        let wedge = w.wedge[a];
         let (mut wedge_force, mut shared_normal_force) = (Vec3A::ZERO, 0.0f32);
         if let Some(point) = wedge {
             let depth = point.length();
@@ -657,7 +739,14 @@ fn resolve_wall_contacts(
         // An impact: touching now, and not touching (or not in contact at all) before; a contact
         // that begins inside a nearer one's wedge (crossing a shallow fold) continues that one.
         let was_touching = wedge.is_some() || (history_of[a] != usize::MAX && history.flags & WALL_TOUCHING != 0);
-        let flags = if touching { WALL_TOUCHING | if was_touching { 0 } else { WALL_NEW_CONTACT } } else { 0 };
+        // A touching contact of a wet pair without a bridge of its own has its meniscus elsewhere
+        // while it defers to a nearer one, and keeps it there once the two have changed places.
+        let meniscus_elsewhere = touching
+            && table.bridge_law != BRIDGE_NONE
+            && bridge_volume <= 0.0
+            && (w.defers_bridge[a] || history.flags & WALL_SHARES_BRIDGE != 0);
+        let flags = if touching { WALL_TOUCHING | if was_touching { 0 } else { WALL_NEW_CONTACT } } else { 0 }
+            | if meniscus_elsewhere { WALL_SHARES_BRIDGE } else { 0 };
         summary.new_wall_contacts += u32::from(flags & WALL_NEW_CONTACT != 0);
         row[kept] = WallContactSlot {
             tangential_spring: result.tangential_spring.into(),

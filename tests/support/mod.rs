@@ -140,3 +140,13 @@ pub fn parallelogram_triangles(origin: [f64; 3], u: [f64; 3], v: [f64; 3], n: us
 pub fn flat_mesh_stl(tag: &str, x0: f64, y0: f64, size: f64, z: f64, n: usize) -> std::path::PathBuf {
     mesh_stl(tag, &parallelogram_triangles([x0, y0, z], [size, 0.0, 0.0], [0.0, size, 0.0], n))
 }
+
+/// A floor mesh of a flat face (x < 0) and one rising at `degrees` beyond a fold along y at x = 0,
+/// each face 2 × 2 quads of 25 × 50 mm split along a diagonal (a row of edges along y = 0 meets
+/// the fold at a vertex).
+pub fn concave_fold_triangles(degrees: f64) -> Vec<[[f64; 3]; 3]> {
+    let rise = 0.05 * degrees.to_radians().tan();
+    let mut fold = parallelogram_triangles([-0.05, -0.05, 0.0], [0.05, 0.0, 0.0], [0.0, 0.1, 0.0], 2);
+    fold.extend(parallelogram_triangles([0.0, -0.05, 0.0], [0.05, 0.0, rise], [0.0, 0.1, 0.0], 2));
+    fold
+}
