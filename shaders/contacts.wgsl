@@ -520,12 +520,15 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         forms[a] = false;
         bridge_from[a] = EMPTY_SLOT;
         defers_bridge[a] = false;
-        // The deepest wedge this contact shares with a nearer one (shared_wedge_point), where its
-        // point lies in both contacts' walls, as far as the sphere reaches them: in one of each
-        // wall's primitives among the candidates, duplicates too.
-        var wedge = WedgePoint(vec3<f32>(0.0), false);
-        var wedge_with = 0u;
+        wedges[a] = WedgePoint(vec3<f32>(0.0), false);
         if gap < 0.0 {
+            keep[a] = true;
+            // The deepest wedge this contact shares with a nearer one (the CPU's
+            // deepest_shared_wedge): where its point lies in both contacts' walls, as far as the
+            // sphere reaches them, in one of each wall's primitives among the candidates,
+            // duplicates too.
+            var wedge = WedgePoint(vec3<f32>(0.0), false);
+            var wedge_with = 0u;
             for (var b = 0u; b < a; b += 1u) {
                 let nearer = candidates[accepted[b]];
                 let point = shared_wedge_point(nearer.offset, cand.offset, radius);
@@ -548,10 +551,7 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
                     wedge_with = b;
                 }
             }
-        }
-        wedges[a] = wedge;
-        if gap < 0.0 {
-            keep[a] = true;
+            wedges[a] = wedge;
             defers_bridge[a] = wedge.found && (forms[wedge_with] || holds_wall_bridge(wall_row, history_of[wedge_with]));
             forms[a] = history_of[a] == EMPTY_SLOT && table.bridge_law != BRIDGE_NONE && !defers_bridge[a];
             if forms[a] {
@@ -574,8 +574,9 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         }
         var holder = EMPTY_SLOT;
         for (var a = 0u; a < n_accepted; a += 1u) {
-            if keep[a] && history_of[a] == n && holder == EMPTY_SLOT {
+            if keep[a] && history_of[a] == n {
                 holder = a;
+                break;
             }
         }
         if holder != EMPTY_SLOT && candidates[accepted[holder]].distance2 < radius * radius {

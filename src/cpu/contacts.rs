@@ -559,25 +559,25 @@ fn select_wall_contacts(
     // wall whose meniscus was another's (`WALL_SHARES_BRIDGE`) and defers to none now (a sphere
     // that has crossed a shallow fold): the liquid joins the sphere to the wall where it touches,
     // rather than stretching from the face it has left until it ruptures.
+    let touches = |a: usize| candidates[accepted[a]].distance2 < radius * radius;
     for n in 0..wall_held {
         if old_wall[n].bridge_volume <= 0.0 {
             continue;
         }
         let holder = (0..n_accepted).find(|&a| keep[a] && history_of[a] == n);
-        if holder.is_some_and(|a| candidates[accepted[a]].distance2 < radius * radius) {
+        if holder.is_some_and(touches) {
             continue;
         }
         let wall = inp.primitives[old_wall[n].primitive as usize].wall;
         let heir = (0..n_accepted).find(|&a| {
-            let prim = &inp.primitives[candidates[accepted[a]].primitive as usize];
             keep[a]
                 && history_of[a] != usize::MAX
                 && old_wall[history_of[a]].flags & WALL_SHARES_BRIDGE != 0
                 && !defers_bridge[a]
                 && !own_bridge(history_of[a])
                 && bridge_from[a] == usize::MAX
-                && candidates[accepted[a]].distance2 < radius * radius
-                && prim.wall == wall
+                && touches(a)
+                && inp.primitives[candidates[accepted[a]].primitive as usize].wall == wall
         });
         if let Some(a) = heir {
             bridge_from[a] = n;
