@@ -171,14 +171,14 @@ fn holds_wall_bridge(wall_row: u32, history: u32) -> bool {
 }
 
 fn wall_contact_radius(prim: WallPrimitive, feature: u32, radius: f32) -> f32 {
-    if prim.kind == PRIMITIVE_CYLINDER && feature != FEATURE_DISC {
-        let cylinder = prim.c.x;
-        if prim.c.y > 0.5 {
-            return radius * sqrt(cylinder / (cylinder - radius));
-        }
-        return radius * sqrt(cylinder / (cylinder + radius));
+    if prim.kind != PRIMITIVE_CYLINDER || feature == FEATURE_DISC {
+        return radius;
     }
-    return radius;
+    let cylinder = prim.c.x;
+    if feature == FEATURE_INNER_FACE || feature == FEATURE_INNER_EDGE {
+        return radius * sqrt(cylinder / (cylinder - radius));
+    }
+    return radius * sqrt(cylinder / (cylinder + radius));
 }
 
 struct WallCandidate {

@@ -52,10 +52,12 @@ fn closest_point_on_plane(p: vec3<f32>, point: vec3<f32>, normal: vec3<f32>) -> 
     return p - normal * dot(p - point, normal);
 }
 
-// The closest point to p of a finite cylinder touching particles on the inside (a drum) or the
-// outside (a roll): its curved surface (FEATURE_FACE) within the axis span on the contact side;
-// beyond an end a roll's end disc within its radius (FEATURE_DISC), else the rim (FEATURE_EDGE);
-// `found` false otherwise (physics::wall_geometry::closest_point_on_cylinder).
+// The closest point to p of a finite cylinder: a solid roll (`inside` false) or a drum, an open
+// shell acting from both sides. Within the axis span the curved surface (FEATURE_FACE from outside
+// the radius, FEATURE_INNER_FACE from within a drum's; none within a roll's); beyond an end a
+// roll's end disc within its radius (FEATURE_DISC), else the rim (FEATURE_EDGE from outside,
+// FEATURE_INNER_EDGE from within); `found` false otherwise
+// (physics::wall_geometry::closest_point_on_cylinder).
 struct CylinderPoint {
     point: vec3<f32>,
     feature: u32,
@@ -69,23 +71,27 @@ fn closest_point_on_cylinder(p: vec3<f32>, a: vec3<f32>, b: vec3<f32>, radius: f
     let radial = p - on_axis;
     let distance = sqrt(dot(radial, radial));
     let within = distance < radius;
-    if t >= 0.0 && t <= 1.0 {
-        if within != inside || distance == 0.0 {
-            return CylinderPoint(vec3<f32>(0.0), FEATURE_FACE, false);
-        }
-        return CylinderPoint(on_axis + radial * (radius / distance), FEATURE_FACE, true);
-    }
+    let in_span = t >= 0.0 && t <= 1.0;
     var end = b;
     if t < 0.0 {
         end = a;
     }
     if within && !inside {
-        return CylinderPoint(end + radial, FEATURE_DISC, true);
+        return CylinderPoint(end + radial, FEATURE_DISC, !in_span);
     }
     if distance == 0.0 {
-        return CylinderPoint(vec3<f32>(0.0), FEATURE_EDGE, false);
+        return CylinderPoint(vec3<f32>(0.0), FEATURE_FACE, false);
     }
-    return CylinderPoint(end + radial * (radius / distance), FEATURE_EDGE, true);
+    var face = FEATURE_FACE;
+    var edge = FEATURE_EDGE;
+    if within {
+        face = FEATURE_INNER_FACE;
+        edge = FEATURE_INNER_EDGE;
+    }
+    if in_span {
+        return CylinderPoint(on_axis + radial * (radius / distance), face, true);
+    }
+    return CylinderPoint(end + radial * (radius / distance), edge, true);
 }
 
 const F32_EPSILON: f32 = 1.1920929e-7;
@@ -168,8 +174,8 @@ fn shared_wedge_point(first: vec3<f32>, second: vec3<f32>, radius: f32) -> Wedge
     return WedgePoint(point, dot(point, point) < radius * radius);
 }
 
-// Distance from p to the solid of a cylinder: a roll's body and end discs, a drum's wall beyond its
-// radius and open ends (physics::wall_geometry::distance_to_cylinder_solid).
+// Distance from p to the solid of a cylinder: a roll's body and end discs, a drum's shell
+// (physics::wall_geometry::distance_to_cylinder_solid).
 fn distance_to_cylinder_solid(p: vec3<f32>, a: vec3<f32>, b: vec3<f32>, radius: f32, inside: bool) -> f32 {
     let axis = b - a;
     let length = sqrt(dot(axis, axis));
@@ -177,15 +183,8 @@ fn distance_to_cylinder_solid(p: vec3<f32>, a: vec3<f32>, b: vec3<f32>, radius: 
     let off_axis = p - a - axis * (along / length);
     let radial = sqrt(dot(off_axis, off_axis));
     let beyond = along - clamp(along, 0.0, length);
-    let to_rim = sqrt((radial - radius) * (radial - radius) + beyond * beyond);
-    if inside {
-        if beyond == 0.0 {
-            return max(radius - radial, 0.0);
-        }
-        return to_rim;
-    }
-    if radial < radius {
+    if !inside && radial < radius {
         return abs(beyond);
     }
-    return to_rim;
+    return sqrt((radial - radius) * (radial - radius) + beyond * beyond);
 }

@@ -24,12 +24,16 @@ pub const PRIMITIVE_CYLINDER: u32 = 2;
 
 /// Which part of a primitive holds the closest point (`WallContactSlot::feature`); faces win over
 /// edges and edges over vertices when one contact point is reported by several triangles. A
-/// cylinder's curved surface is a face, its rim an edge, and a roll's flat end disc
-/// `FEATURE_DISC` (its contact radius is the sphere's, not the curved surface's).
+/// cylinder's curved surface is a face and its rim an edge, seen from outside its radius (convex);
+/// a drum's shell seen from within its radius (concave) is `FEATURE_INNER_FACE` and its rim
+/// `FEATURE_INNER_EDGE`; a roll's flat end disc is `FEATURE_DISC`. The feature sets a cylinder
+/// contact's radius (`cpu::contacts::wall_contact_radius`).
 pub const FEATURE_FACE: u32 = 0;
 pub const FEATURE_EDGE: u32 = 1;
 pub const FEATURE_VERTEX: u32 = 2;
 pub const FEATURE_DISC: u32 = 3;
+pub const FEATURE_INNER_FACE: u32 = 4;
+pub const FEATURE_INNER_EDGE: u32 = 5;
 
 /// Global constants of one simulation step. Mirrors `SimParams` in shaders/common.wgsl.
 #[repr(C)]
@@ -167,8 +171,8 @@ pub struct WallContactSlot {
     pub flags: u32,
     /// Contact point [m].
     pub point: [f32; 3],
-    /// `FEATURE_FACE`, `FEATURE_EDGE` or `FEATURE_VERTEX` (always face for planes; edge for a
-    /// cylinder's rim, `FEATURE_DISC` for a roll's end disc).
+    /// `FEATURE_FACE`, `FEATURE_EDGE` or `FEATURE_VERTEX` (always face for planes); a cylinder's
+    /// also `FEATURE_INNER_FACE`, `FEATURE_INNER_EDGE` (a drum from within) or `FEATURE_DISC`.
     pub feature: u32,
 }
 

@@ -1698,6 +1698,21 @@ fn wall_and_fill_numbers_beyond_single_precision_are_refused() {
         "equals axis_start (in single precision",
         "give the two end points of the cylinder axis",
     );
+    // A drum no wider than the particles (here 0.005 m against particles of 0.005 m radius): its
+    // concave contact radius r sqrt(R / (R - r)) has no value.
+    let drum = |radius: f64| {
+        let shape = json!({ "type": "cylinder", "axis_start": [0.05, 0.0, 0.05], "axis_end": [0.05, 0.1, 0.05],
+            "radius": radius, "contact": "inside" });
+        with(base_case(), "/walls/0/shape", shape)
+    };
+    expect_rejected(
+        "drum_no_wider_than_the_particles",
+        drum(0.5 * DIAMETER),
+        "field `walls[0].shape.radius`",
+        "the drum's radius, 0.005 m, is not larger than the largest particle radius, 0.005 m",
+        "make the cylinder a roll",
+    );
+    expect_accepted("drum_wider_than_the_particles", drum(0.04));
     expect_rejected(
         "wall_name_too_long",
         with(base_case(), "/walls/0/name", json!("w".repeat(101))),

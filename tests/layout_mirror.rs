@@ -130,8 +130,12 @@ fn wgsl_constants_match() {
     assert_eq!(value("EMPTY_SLOT"), EMPTY_SLOT);
     assert_eq!(value("MODEL_HERTZ"), MODEL_HERTZ);
     assert_eq!(value("PRIMITIVE_CYLINDER"), PRIMITIVE_CYLINDER);
+    assert_eq!(value("FEATURE_FACE"), FEATURE_FACE);
+    assert_eq!(value("FEATURE_EDGE"), FEATURE_EDGE);
     assert_eq!(value("FEATURE_VERTEX"), FEATURE_VERTEX);
     assert_eq!(value("FEATURE_DISC"), FEATURE_DISC);
+    assert_eq!(value("FEATURE_INNER_FACE"), FEATURE_INNER_FACE);
+    assert_eq!(value("FEATURE_INNER_EDGE"), FEATURE_INNER_EDGE);
     assert_eq!(value("WALL_PARTNER"), WALL_PARTNER);
     assert_eq!(value("WALL_NEW_CONTACT"), WALL_NEW_CONTACT);
     assert_eq!(value("WALL_TOUCHING"), WALL_TOUCHING);

@@ -4,9 +4,9 @@
 //! sphere sliding across a shallow concave fold keeps its energy, a sphere on two close bars
 //! touches both in full, two rolls joined end to end act as one, a belt brings a resting particle
 //! to belt speed, a rotating drum carries a particle at its surface speed, a roll turning at some
-//! rpm spins a sphere on it up to rolling, and impacts on rolls and in drums, and on a roll's rim,
-//! follow Hertz with the curved surface's contact radius, and on a roll's end disc with the
-//! sphere's.
+//! rpm spins a sphere on it up to rolling, and impacts on rolls and on drums from both sides, and
+//! on their rims, follow Hertz with the curved surface's contact radius on the sphere's side, and on
+//! a roll's end disc with the sphere's; a sphere grazing a drum over its end keeps its energy.
 
 mod support;
 
@@ -373,18 +373,21 @@ fn drum_carries_a_particle_at_its_surface_speed() {
 }
 
 #[test]
-fn impacts_on_a_roll_and_in_a_drum_follow_hertz_with_the_curved_contact_radius() {
-    // Elastic Hertz impacts at 0.5 m/s on the outside of a roll of the sphere's radius and on the
-    // inside of a drum of twice it: the peak overlap is (15 m v0² / (16 E* sqrt(R*)))^(2/5) with
-    // R* = r sqrt(R_c / (R_c ± r)) (physics.md, section 7), 7.2 % deeper and 6.7 % shallower than
-    // on a plane; the contact lasts 2.94328 δ_max / v0 and the sphere leaves at v0.
+fn impacts_on_a_roll_and_on_a_drum_from_both_sides_follow_hertz_with_the_curved_contact_radius() {
+    // Elastic Hertz impacts at 0.5 m/s on the outside of a roll of the sphere's radius, and on the
+    // inside and the outside of a drum of twice it (a drum is a shell, two-sided like a mesh): the
+    // peak overlap is (15 m v0² / (16 E* sqrt(R*)))^(2/5) with R* = r sqrt(R_c / (R_c ± r))
+    // (physics.md, section 7), + on the convex side, - on the concave one: 7.2 % deeper, 6.7 %
+    // shallower and 4.1 % deeper than on a plane; the contact lasts 2.94328 δ_max / v0 and the
+    // sphere leaves at v0. Before drums were two-sided, a sphere passed into a drum's outside
+    // unopposed and the run stopped at 5 % overlap.
     let (youngs, poisson, v0) = (1e8f64, 0.3f64, 0.5f64);
     let r = RADIUS as f64;
-    for (contact, roll) in [("outside", r), ("inside", 2.0 * r)] {
+    for (contact, roll, from_outside) in [("outside", r, true), ("inside", 2.0 * r, false), ("inside", 2.0 * r, true)] {
         let walls = json!([{"name": "roll", "material": "w", "shape": {"type": "cylinder", "axis_start": [0, -0.05, 0],
             "axis_end": [0, 0.05, 0], "radius": roll, "contact": contact}}]);
         let world = world(&base_case(hertz_material(youngs, 1.0, 0.0, 0.0), [0.0; 3], walls, 0.005));
-        let (start, velocity, r_eff) = if contact == "outside" {
+        let (start, velocity, r_eff) = if from_outside {
             (roll + r + 1e-4, -v0, r * (roll / (roll + r)).sqrt())
         } else {
             (0.0, -v0, r * (roll / (roll - r)).sqrt())
@@ -393,7 +396,7 @@ fn impacts_on_a_roll_and_in_a_drum_follow_hertz_with_the_curved_contact_radius()
         let mut s = stepper(&world, &[p], 1);
         let overlap = |x: Vec3| {
             let axial = (x.x as f64).hypot(x.z as f64);
-            if contact == "outside" { roll + r - axial } else { axial + r - roll }
+            if from_outside { roll + r - axial } else { axial + r - roll }
         };
         let dt = world.timing.dt as f64;
         let (mut deepest, mut steps_touching) = (0.0f64, 0usize);
@@ -411,30 +414,31 @@ fn impacts_on_a_roll_and_in_a_drum_follow_hertz_with_the_curved_contact_radius()
         let expected = (15.0 * mass * v0 * v0 / (16.0 * e_star * r_eff.sqrt())).powf(0.4);
         let duration = steps_touching as f64 * dt;
         let rebound = s.state().particles.velocity[0].truncate().length() as f64;
+        let side = if from_outside { "from outside" } else { "from inside" };
         println!(
-            "{contact} R_c = {roll}: δ_max {deepest:.5e} m (Hertz {expected:.5e}), t_c {duration:.5e} s (Hertz {:.5e}), rebound {rebound:.5} m/s",
+            "{contact} R_c = {roll}, {side}: δ_max {deepest:.5e} m (Hertz {expected:.5e}), t_c {duration:.5e} s (Hertz {:.5e}), rebound {rebound:.5} m/s",
             2.94328 * expected / v0
         );
-        assert!(rel(deepest, expected) < 0.01, "{contact} peak overlap");
-        assert!(rel(duration, 2.94328 * expected / v0) < 0.02, "{contact} contact duration");
-        assert!(rel(rebound, v0) < 0.01, "{contact} rebound speed");
+        assert!(rel(deepest, expected) < 0.01, "{contact} {side}: peak overlap");
+        assert!(rel(duration, 2.94328 * expected / v0) < 0.02, "{contact} {side}: contact duration");
+        assert!(rel(rebound, v0) < 0.01, "{contact} {side}: rebound speed");
     }
 }
 
-/// An elastic Hertz impact at v0 = 0.5 m/s, head-on along `normal` onto `contact` of a roll of
-/// radius 2r about y from y = -end to y = end: the peak overlap is Hertz's for the contact radius
-/// `r_eff` within 1 %, and the sphere leaves along the normal at v0 within 1 %, its centre beyond
-/// the end throughout. On the GPU (lavapipe in CI) the same impact ends with the CPU's velocity
-/// within 10⁻⁵ of v0.
-fn head_on_impact_at_a_roll_end(contact: glam::DVec3, normal: glam::DVec3, r_eff: f64) {
+/// An elastic Hertz impact at v0 = 0.5 m/s, head-on along `normal` onto `point` of a cylinder
+/// (`contact` "outside": a roll, "inside": a drum) of radius 2r about y from y = -end to y = end:
+/// the peak overlap is Hertz's for the contact radius `r_eff` within 1 %, and the sphere leaves
+/// along the normal at v0 within 1 %, its centre beyond the end throughout. On the GPU (lavapipe
+/// in CI) the same impact ends with the CPU's velocity within 10⁻⁵ of v0.
+fn head_on_impact_at_a_cylinder_end(contact: &str, point: glam::DVec3, normal: glam::DVec3, r_eff: f64) {
     let (youngs, poisson, v0) = (1e8f64, 0.3f64, 0.5f64);
     let (r, roll, end) = (RADIUS as f64, 2.0 * RADIUS as f64, 0.05f64);
     let walls = json!([{"name": "roll", "material": "w", "shape": {"type": "cylinder", "axis_start": [0, -end, 0],
-        "axis_end": [0, end, 0], "radius": roll, "contact": "outside"}}]);
+        "axis_end": [0, end, 0], "radius": roll, "contact": contact}}]);
     let world = world(&base_case(hertz_material(youngs, 1.0, 0.0, 0.0), [0.0; 3], walls, 0.005));
-    let start = contact + normal * (r + 1e-4);
+    let start = point + normal * (r + 1e-4);
     let p = sphere(start.as_vec3(), RADIUS, (-normal * v0).as_vec3());
-    let overlap = |x: Vec3| r - x.as_dvec3().distance(contact);
+    let overlap = |x: Vec3| r - x.as_dvec3().distance(point);
     let dt = world.timing.dt as f64;
     let steps = (0.03 / dt) as usize;
     let mut s = stepper(&world, &[p], 1);
@@ -452,7 +456,7 @@ fn head_on_impact_at_a_roll_end(contact: glam::DVec3, normal: glam::DVec3, r_eff
     let e_star = youngs / (2.0 * (1.0 - poisson * poisson));
     let expected = (15.0 * mass * v0 * v0 / (16.0 * e_star * r_eff.sqrt())).powf(0.4);
     let rebound = s.state().particles.velocity[0].truncate().as_dvec3();
-    println!("at {contact}: δ_max {deepest:.5e} m (Hertz {expected:.5e}), rebound {rebound} m/s");
+    println!("{contact} cylinder at {point}: δ_max {deepest:.5e} m (Hertz {expected:.5e}), rebound {rebound} m/s");
     assert!(rel(deepest, expected) < 0.01, "peak overlap {deepest:.4e} m against {expected:.4e} m");
     assert!((rebound - normal * v0).length() < 0.01 * v0, "rebound {rebound} m/s");
     let Some(ctx) = gpu_or_skip() else { return };
@@ -477,7 +481,26 @@ fn head_on_impact_at_a_roll_end(contact: glam::DVec3, normal: glam::DVec3, r_eff
 fn an_impact_on_the_rim_of_a_roll_follows_hertz() {
     let (r, roll) = (RADIUS as f64, 2.0 * RADIUS as f64);
     let normal = glam::DVec3::new(0.0, 1.0, 1.0).normalize();
-    head_on_impact_at_a_roll_end(glam::DVec3::new(0.0, 0.05, roll), normal, r * (roll / (roll + r)).sqrt());
+    head_on_impact_at_a_cylinder_end(
+        "outside",
+        glam::DVec3::new(0.0, 0.05, roll),
+        normal,
+        r * (roll / (roll + r)).sqrt(),
+    );
+}
+
+/// A drum's rim, head-on at 45° to the axis from outside its radius and from within it: the edge
+/// takes the contact radius of the curved surface on the sphere's side, convex outside,
+/// r sqrt(R_c / (R_c + r)), concave within, r sqrt(R_c / (R_c - r)). Before the drum's shell was
+/// two-sided, its rim took the concave radius from both sides (from outside: δ_max 10.4 % short).
+#[test]
+fn impacts_on_the_rim_of_a_drum_from_both_sides_follow_hertz() {
+    let (r, roll) = (RADIUS as f64, 2.0 * RADIUS as f64);
+    let rim = glam::DVec3::new(0.0, 0.05, roll);
+    let outward = glam::DVec3::new(0.0, 1.0, 1.0).normalize();
+    head_on_impact_at_a_cylinder_end("inside", rim, outward, r * (roll / (roll + r)).sqrt());
+    let inward = glam::DVec3::new(0.0, 1.0, -1.0).normalize();
+    head_on_impact_at_a_cylinder_end("inside", rim, inward, r * (roll / (roll - r)).sqrt());
 }
 
 /// The end disc, head-on along the axis halfway out from it: a roll is solid, and its end is flat
@@ -486,7 +509,66 @@ fn an_impact_on_the_rim_of_a_roll_follows_hertz() {
 #[test]
 fn an_impact_on_the_end_disc_of_a_roll_follows_hertz() {
     let (r, roll) = (RADIUS as f64, 2.0 * RADIUS as f64);
-    head_on_impact_at_a_roll_end(glam::DVec3::new(0.5 * roll, 0.05, 0.0), glam::DVec3::Y, r);
+    head_on_impact_at_a_cylinder_end("outside", glam::DVec3::new(0.5 * roll, 0.05, 0.0), glam::DVec3::Y, r);
+}
+
+/// A frictionless elastic Hertz sphere grazing the outside of a drum (R_c = 2 r) at 0.5 m/s along
+/// its axis and 0.02 m/s towards it, its contact passing from the curved surface to the rim as its
+/// centre crosses the end: the shell is one surface, so the contact holds one potential across
+/// the edge and the sphere leaves with the kinetic energy it came with, within 1 % of that of its
+/// approach, ½ m v_n². Before the drum's shell was two-sided the sphere met nothing outside it
+/// until its centre passed the end, then the rim with all the overlap it had reached: it left with
+/// 2.97 times the approach's energy more than it came with. On the GPU the sphere leaves with the
+/// CPU's velocity.
+#[test]
+fn a_sphere_grazing_a_drum_over_its_end_keeps_its_energy() {
+    let (r, drum, end) = (RADIUS as f64, 2.0 * RADIUS as f64, 0.05f64);
+    let walls = json!([{"name": "drum", "material": "w", "shape": {"type": "cylinder", "axis_start": [0, -end, 0],
+        "axis_end": [0, end, 0], "radius": drum, "contact": "inside"}}]);
+    let world = world(&base_case(hertz_material(1e8, 1.0, 0.0, 0.0), [0.0; 3], walls, 0.005));
+    let (along, towards) = (0.5f32, 0.02f32);
+    // First touch 0.25 mm short of the end; the contact lasts about 1 ms, 0.5 mm of travel.
+    let start = Vec3::new(0.0, (end - 2.5e-4) as f32, (drum + r) as f32);
+    let p = sphere(start, RADIUS, Vec3::new(0.0, along, -towards));
+    let mut s = stepper(&world, &[p], 1);
+    let mass = s.state().particles.velocity[0].w as f64;
+    let kinetic = |v: Vec3| 0.5 * mass * v.as_dvec3().length_squared();
+    let before = kinetic(p.velocity);
+    let (mut features, mut steps) = (Vec::new(), 0usize);
+    loop {
+        step(&mut s, 1);
+        steps += 1;
+        let slot = s.state().particles.wall_contacts[0];
+        if slot.primitive != u32::MAX && features.last() != Some(&slot.feature) {
+            features.push(slot.feature);
+        }
+        if slot.primitive == u32::MAX && !features.is_empty() {
+            break;
+        }
+        assert!(steps < 100_000, "the sphere is still touching after {steps} steps");
+    }
+    let v = s.state().particles.velocity[0].truncate();
+    let approach = 0.5 * mass * (towards as f64).powi(2);
+    let change = kinetic(v) - before;
+    println!(
+        "features {features:?} over {steps} steps; kinetic energy {before:.6e} J -> {:.6e} J, change {:.3e} of ½ m v_n²; v {v} m/s",
+        kinetic(v),
+        change / approach
+    );
+    use granflow::layout::{FEATURE_EDGE, FEATURE_FACE};
+    assert_eq!(features, [FEATURE_FACE, FEATURE_EDGE], "the outside surface, then the rim");
+    assert!(change.abs() < 0.01 * approach, "kinetic energy changed by {change:.3e} J, ½ m v_n² = {approach:.3e} J");
+    assert!(s.state().particles.angular_velocity[0].truncate().length() == 0.0, "frictionless: no spin");
+    let Some(ctx) = gpu_or_skip() else { return };
+    let initial = stepper(&world, &[p], 1).state().clone();
+    let mut gpu = granflow::gpu::stepper::GpuStepper::new(ctx, world.clone(), initial).expect("the GPU takes the case");
+    let mut totals = granflow::record::Totals::default();
+    for _ in 0..steps {
+        gpu.step(&mut totals).expect("no blow-up");
+    }
+    let on_gpu = gpu.state().particles.velocity[0].truncate();
+    println!("on the GPU: {on_gpu} m/s (CPU {v} m/s)");
+    assert!((on_gpu - v).length() < 1e-5 * along, "GPU velocity {on_gpu} m/s against the CPU's {v} m/s");
 }
 
 #[test]

@@ -289,17 +289,16 @@ pub const MAX_WALL_CANDIDATES: usize = 16;
 
 /// Effective radius of a wall contact on `feature` of `prim`: the sphere's, or for a cylinder's
 /// curved surface (and its rim) the equivalent radius of the elliptical Hertz contact, the
-/// geometric mean of the relative radii of curvature across the axis, r R_c / (R_c ± r) (outside:
-/// +, inside: -, the concave surface conforms), and along it, r: R* = r sqrt(R_c / (R_c ± r))
-/// (Johnson 1985, section 4.2). A roll's end disc is flat.
+/// geometric mean of the relative radii of curvature across the axis, r R_c / (R_c ± r) (from
+/// outside the radius: +; from within a drum's: -, the concave surface conforms), and along it,
+/// r: R* = r sqrt(R_c / (R_c ± r)) (Johnson 1985, section 4.2). A roll's end disc is flat.
 pub(crate) fn wall_contact_radius(prim: &WallPrimitive, feature: u32, radius: f32) -> f32 {
-    if prim.kind == PRIMITIVE_CYLINDER && feature != FEATURE_DISC {
-        let cylinder = prim.c[0];
-        let inside = prim.c[1] > 0.5;
-        radius * (cylinder / if inside { cylinder - radius } else { cylinder + radius }).sqrt()
-    } else {
-        radius
+    if prim.kind != PRIMITIVE_CYLINDER || feature == FEATURE_DISC {
+        return radius;
     }
+    let cylinder = prim.c[0];
+    let concave = feature == FEATURE_INNER_FACE || feature == FEATURE_INNER_EDGE;
+    radius * (cylinder / if concave { cylinder - radius } else { cylinder + radius }).sqrt()
 }
 
 /// Particles ahead whose particle-contact row is prefetched; when the row lengths are unknown, 8

@@ -2,7 +2,7 @@
 //! Collision Detection", sec. 5.1.5), and the rule that keeps a flat mesh from counting one
 //! contact twice at shared edges and vertices.
 
-use crate::layout::{FEATURE_DISC, FEATURE_EDGE, FEATURE_FACE, FEATURE_VERTEX};
+use crate::layout::{FEATURE_DISC, FEATURE_EDGE, FEATURE_FACE, FEATURE_INNER_EDGE, FEATURE_INNER_FACE, FEATURE_VERTEX};
 use glam::Vec3A;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -61,13 +61,14 @@ pub fn closest_point_on_plane(p: Vec3A, point: Vec3A, normal: Vec3A) -> Vec3A {
     p - normal * (p - point).dot(normal)
 }
 
-/// Closest point to p of a finite cylinder (axis a→b, radius) that touches particles on the
-/// `inside` (a drum) or the outside (a roll): on its curved surface (`FEATURE_FACE`) where p
-/// projects within the axis span and lies on the contact side, `None` on the other side. Beyond
-/// an end: a roll is a solid body, so within its radius the end disc (`FEATURE_DISC`, the foot of
-/// p on the end plane) and outside it the rim; a drum's ends are open (its end plates, where it
-/// has them, are walls of their own), so the rim (`FEATURE_EDGE`, the nearest point of the end's
-/// circle) from either side, `None` on the axis line.
+/// Closest point to p of a finite cylinder (axis a→b, radius): a solid roll (`inside` false) or a
+/// drum (`inside` true), an open shell of no thickness that acts from both sides, like a mesh.
+/// Where p projects within the axis span, the curved surface: a roll's from outside its radius
+/// (`FEATURE_FACE`; `None` within, in its body), a drum's from outside (`FEATURE_FACE`) or within
+/// it (`FEATURE_INNER_FACE`). Beyond an end: within a roll's radius its flat end disc
+/// (`FEATURE_DISC`, the foot of p on the end plane), else the rim, the nearest point of the end's
+/// circle (`FEATURE_EDGE` from outside the radius, `FEATURE_INNER_EDGE` from within a drum's).
+/// `None` on the axis line of a drum (every point of the shell is as near).
 pub fn closest_point_on_cylinder(p: Vec3A, a: Vec3A, b: Vec3A, radius: f32, inside: bool) -> Option<ClosestPoint> {
     let axis = b - a;
     let t = (p - a).dot(axis) / axis.length_squared();
@@ -75,20 +76,17 @@ pub fn closest_point_on_cylinder(p: Vec3A, a: Vec3A, b: Vec3A, radius: f32, insi
     let radial = p - on_axis;
     let distance = radial.length();
     let within = distance < radius;
-    if (0.0..=1.0).contains(&t) {
-        if within != inside || distance == 0.0 {
-            return None;
-        }
-        return Some(ClosestPoint { point: on_axis + radial * (radius / distance), feature: FEATURE_FACE });
-    }
+    let in_span = (0.0..=1.0).contains(&t);
     let end = if t < 0.0 { a } else { b };
     if within && !inside {
-        return Some(ClosestPoint { point: end + radial, feature: FEATURE_DISC });
+        return (!in_span).then_some(ClosestPoint { point: end + radial, feature: FEATURE_DISC });
     }
     if distance == 0.0 {
         return None;
     }
-    Some(ClosestPoint { point: end + radial * (radius / distance), feature: FEATURE_EDGE })
+    let (face, edge) = if within { (FEATURE_INNER_FACE, FEATURE_INNER_EDGE) } else { (FEATURE_FACE, FEATURE_EDGE) };
+    let (centre, feature) = if in_span { (on_axis, face) } else { (end, edge) };
+    Some(ClosestPoint { point: centre + radial * (radius / distance), feature })
 }
 
 /// Distance under which two contact points count as one: relative to the particle radius, plus
@@ -203,21 +201,18 @@ pub fn shared_wedge_point(first: Vec3A, second: Vec3A, radius: f32) -> Option<Ve
 }
 
 /// Distance from p to the solid of a cylinder (axis a→b, radius): a roll (`inside` false) is
-/// solid, so 0 within its body and the distance to an end disc beyond one; a drum's solid lies
-/// beyond its radius, its ends open (the distance to the rim's circle beyond them).
+/// solid, so 0 within its body and the distance to an end disc beyond one; a drum is its shell,
+/// so the distance to the curved surface, or beyond an end to the rim's circle.
 pub fn distance_to_cylinder_solid(p: Vec3A, a: Vec3A, b: Vec3A, radius: f32, inside: bool) -> f32 {
     let axis = b - a;
     let length = axis.length();
     let along = (p - a).dot(axis) / length;
     let radial = (p - a - axis * (along / length)).length();
     let beyond = along - along.clamp(0.0, length);
-    let to_rim = ((radial - radius) * (radial - radius) + beyond * beyond).sqrt();
-    if inside {
-        if beyond == 0.0 { (radius - radial).max(0.0) } else { to_rim }
-    } else if radial < radius {
+    if !inside && radial < radius {
         beyond.abs()
     } else {
-        to_rim
+        ((radial - radius) * (radial - radius) + beyond * beyond).sqrt()
     }
 }
 
@@ -265,23 +260,30 @@ mod tests {
     #[test]
     fn cylinder_surface_rim_and_disc_points() {
         let on = |p: Vec3A, inside: bool| closest_point_on_cylinder(p, Vec3A::ZERO, Vec3A::Z, 0.5, inside);
-        let side = on(Vec3A::new(2.0, 0.0, 0.5), false).unwrap();
-        assert!((side.point - Vec3A::new(0.5, 0.0, 0.5)).length() < 1e-7 && side.feature == FEATURE_FACE);
-        // The curved surface from its contact side only.
-        assert!(on(Vec3A::new(2.0, 0.0, 0.5), true).is_none() && on(Vec3A::new(0.2, 0.0, 0.5), false).is_none());
-        let drum = on(Vec3A::new(0.2, 0.0, 0.5), true).unwrap();
-        assert!((drum.point - Vec3A::new(0.5, 0.0, 0.5)).length() < 1e-7 && drum.feature == FEATURE_FACE);
-        // Beyond an end, outside the radius: the nearest point of that end's rim, roll or drum.
+        let at = |q: Option<ClosestPoint>, point: Vec3A, feature: u32| {
+            let q = q.unwrap();
+            assert!((q.point - point).length() < 1e-7 && q.feature == feature, "{q:?}, not {point} ({feature})");
+        };
+        // Outside the radius, roll or drum: the convex surface, and beyond an end that end's rim.
         for inside in [false, true] {
-            let q = on(Vec3A::new(2.0, 0.0, 1.5), inside).unwrap();
-            assert!((q.point - Vec3A::new(0.5, 0.0, 1.0)).length() < 1e-7 && q.feature == FEATURE_EDGE, "{q:?}");
+            at(on(Vec3A::new(2.0, 0.0, 0.5), inside), Vec3A::new(0.5, 0.0, 0.5), FEATURE_FACE);
+            at(on(Vec3A::new(2.0, 0.0, 1.5), inside), Vec3A::new(0.5, 0.0, 1.0), FEATURE_EDGE);
         }
-        // Within the radius: a drum's rim (open end), a roll's end disc (solid), on the axis too.
-        let rim = on(Vec3A::new(0.0, 0.2, -0.3), true).unwrap();
-        assert!((rim.point - Vec3A::new(0.0, 0.5, 0.0)).length() < 1e-7 && rim.feature == FEATURE_EDGE);
-        let disc = on(Vec3A::new(0.0, 0.2, -0.3), false).unwrap();
-        assert!((disc.point - Vec3A::new(0.0, 0.2, 0.0)).length() < 1e-7 && disc.feature == FEATURE_DISC);
-        assert_eq!(on(Vec3A::new(0.0, 0.0, 1.5), false).unwrap().point, Vec3A::Z);
-        assert!(on(Vec3A::new(0.0, 0.0, 1.5), true).is_none());
+        // Within it: a drum's shell from inside, concave (its rim too, beyond an open end); a roll's
+        // body (none) and end disc (solid), on the axis too.
+        at(on(Vec3A::new(0.2, 0.0, 0.5), true), Vec3A::new(0.5, 0.0, 0.5), FEATURE_INNER_FACE);
+        at(on(Vec3A::new(0.0, 0.2, -0.3), true), Vec3A::new(0.0, 0.5, 0.0), FEATURE_INNER_EDGE);
+        assert!(on(Vec3A::new(0.2, 0.0, 0.5), false).is_none());
+        at(on(Vec3A::new(0.0, 0.2, -0.3), false), Vec3A::new(0.0, 0.2, 0.0), FEATURE_DISC);
+        at(on(Vec3A::new(0.0, 0.0, 1.5), false), Vec3A::Z, FEATURE_DISC);
+        assert!(on(Vec3A::new(0.0, 0.0, 1.5), true).is_none() && on(Vec3A::new(0.0, 0.0, 0.5), true).is_none());
+        // The solid: a roll's body and discs; a drum's shell, from both sides.
+        let solid = |p: Vec3A, inside: bool| distance_to_cylinder_solid(p, Vec3A::ZERO, Vec3A::Z, 0.5, inside);
+        assert_eq!((solid(Vec3A::new(0.2, 0.0, 0.5), false), solid(Vec3A::new(0.2, 0.0, 1.5), false)), (0.0, 0.5));
+        for (p, distance) in
+            [(Vec3A::new(0.2, 0.0, 0.5), 0.3), (Vec3A::new(0.9, 0.0, 0.5), 0.4), (Vec3A::new(0.8, 0.0, 1.4), 0.5)]
+        {
+            assert!((solid(p, true) - distance).abs() < 1e-6, "{p}: {} against {distance}", solid(p, true));
+        }
     }
 }

@@ -7,11 +7,11 @@ pub mod particles;
 pub mod sizes;
 pub mod walls;
 
-use crate::case::{Arrangement, Case, InflowRegion, InputError, NormalModel, TimeStep};
+use crate::case::{Arrangement, Case, CylinderContact, InflowRegion, InputError, NormalModel, TimeStep, WallShape};
 use crate::grid::GridSpec;
 use crate::layout::{
-    BRIDGE_NONE, ContactParams, ContactSlot, FEATURE_DISC, FEATURE_FACE, MODEL_HERTZ, PRIMITIVE_CYLINDER, SimParams,
-    WallContactSlot, WallPrimitive,
+    BRIDGE_NONE, ContactParams, ContactSlot, FEATURE_DISC, FEATURE_FACE, FEATURE_INNER_FACE, MODEL_HERTZ,
+    PRIMITIVE_CYLINDER, SimParams, WallContactSlot, WallPrimitive,
 };
 use crate::physics::capillary::rupture_distance;
 use glam::{DVec3, Vec3};
@@ -158,7 +158,8 @@ const MAX_STEPS: f64 = 1e10;
 /// (`cpu::contacts::VISCOUS_MIN_SEPARATION`; at a wall the gap floor uses the wall contact's R*,
 /// the force the sphere's radius). Checked for the smallest particles of every set against the
 /// smallest and the largest of every set and against every wall primitive, with the R* of that
-/// contact (a cylinder's curved surface and a roll's end disc, `cpu::contacts::wall_contact_radius`) and the normal stiffness of a
+/// contact (a cylinder's curved surface, from both sides of a drum, and a roll's end disc,
+/// `cpu::contacts::wall_contact_radius`) and the normal stiffness of a
 /// linear pair, or of a Hertz pair at 5 % overlap (where a run stops).
 fn check_dampers(
     kinds: &[ParticleKind],
@@ -214,10 +215,14 @@ fn check_dampers(
                 }
             })
         });
-        // Every primitive's contact, and a roll's flat end disc besides its curved surface.
+        // Every primitive's contact, and besides a cylinder's convex surface a roll's flat end
+        // disc or a drum's concave inside.
         let walls = primitives.iter().flat_map(|prim| {
-            let roll = prim.kind == PRIMITIVE_CYLINDER && prim.c[1] < 0.5;
-            let features: &[u32] = if roll { &[FEATURE_FACE, FEATURE_DISC] } else { &[FEATURE_FACE] };
+            let features: &[u32] = match (prim.kind, prim.c[1] > 0.5) {
+                (PRIMITIVE_CYLINDER, false) => &[FEATURE_FACE, FEATURE_DISC],
+                (PRIMITIVE_CYLINDER, true) => &[FEATURE_FACE, FEATURE_INNER_FACE],
+                _ => &[FEATURE_FACE],
+            };
             features.iter().map(move |&feature| (prim, feature))
         });
         let walls = walls.map(|(prim, feature)| {
@@ -364,6 +369,20 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
         .collect();
     let max_radius = kinds.iter().map(|k| 0.5 * k.size.max_diameter()).fold(0.0, f64::max);
     let min_radius = kinds.iter().map(|k| 0.5 * k.size.min_diameter()).fold(f64::MAX, f64::min);
+    // A drum's concave contact radius, r sqrt(R / (R - r)), exists for particles narrower than it.
+    for (i, wall) in case.walls.iter().enumerate() {
+        if let WallShape::Cylinder { radius, contact: CylinderContact::Inside, .. } = wall.shape
+            && radius <= max_radius
+        {
+            return Err(InputError::new(
+                format!("{file}: field `walls[{i}].shape.radius`"),
+                format!(
+                    "the drum's radius, {radius} m, is not larger than the largest particle radius, {max_radius} m"
+                ),
+                "check the radius's unit (m), or make the cylinder a roll (\"contact\": \"outside\")",
+            ));
+        }
+    }
     // The farthest a liquid bridge holds two surfaces apart: a bridge takes at most half of each
     // particle's liquid (`physics::capillary::bridge_share`), so its volume is at most the largest
     // particle's liquid, and it ruptures at S_c(V, θ).
