@@ -1,6 +1,7 @@
 //! Oblique impacts (Chung & Ooi 2011): test 4, constant impact speed at incidence angles 5-85° on
-//! a wall, with linear and with Hertz-Mindlin contacts; tests 6-8, constant normal speed and
-//! varying spin, on a wall, between two equal spheres and between spheres of radius ratio 2.
+//! a wall, with linear and with Hertz-Mindlin contacts; test 5, constant normal speed and varying
+//! tangential speed; tests 6-8, constant normal speed and varying spin, on a wall, between two
+//! equal spheres and between spheres of radius ratio 2.
 //!
 //! Rigid-body theory with Coulomb friction: with the initial slip of the contact point
 //! u0 = v_t - (R1 ω1 + R2 ω2) (v_t the tangential velocity of sphere 1 relative to its partner,
@@ -299,6 +300,25 @@ fn alumina_case(walls: serde_json::Value) -> serde_json::Value {
 #[test]
 fn hertz_mindlin_sliding_and_sticking_regimes() {
     incidence_angles(&world(&alumina_case(floor_plane())), 3.9, -1.0..=1.0);
+}
+
+/// Test 5, Hertz-Mindlin alumina: 1 m/s normal onto a plane, tangential speeds 0.1 to 4 times
+/// that, no spin. The contact sees only the slip of its point, so a sphere without tangential
+/// velocity spinning backwards at the same slip (test 6) must change by the same impulse: Δv_t and
+/// R Δω the same within 10⁻³.
+#[test]
+fn constant_normal_speed_at_varying_tangential_speeds() {
+    let world = world(&alumina_case(floor_plane()));
+    for ratio in [0.1f64, 0.3, 0.6, 1.0, 2.0, 4.0] {
+        let impact = Impact { normal_speed: 1.0, tangential_speed: ratio, spin: [0.0; 2] };
+        let (moving, _, _) = check(&world, None, &impact, &format!("v_t / v_n = {ratio:.1}"), -1.0..=1.0);
+        let spinning = Impact { tangential_speed: 0.0, spin: [-ratio / RADIUS as f64, 0.0], ..impact };
+        let (spun, _, _) = check(&world, None, &spinning, &format!("R ω0 / v_n = {:+.1}", -ratio), -1.0..=1.0);
+        assert!(
+            rel(spun.dv_t[0], moving.dv_t[0]) < 1e-3 && rel(spun.r_domega[0], moving.r_domega[0]) < 1e-3,
+            "the same slip {ratio} v_n: {moving:?} moving, {spun:?} spinning"
+        );
+    }
 }
 
 /// Tests 6-8, Hertz-Mindlin alumina: 1 m/s normal, no tangential velocity, sphere 1 spinning at
