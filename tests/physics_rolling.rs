@@ -3,12 +3,15 @@
 //! tan α <= 3.5 μ - 2.5 μ_r; sliding at a = g (sin α - μ cos α) beyond. On a horizontal plate a
 //! sphere rolling at v0 stops after s = 7 v0² / (10 μ_r g). Each within 1 %. The stopped sphere
 //! then swings back by the elastic recoil of the EPSD spring and its overshoot, and comes to rest
-//! where the spring is unwound (each within 2 %).
+//! where the spring is unwound (each within 2 %). Every test runs with linear and with Hertz
+//! contacts: the regimes and distances do not depend on the normal law, the recoil does through
+//! the tangent stiffness S_n at the resting overlap.
 
 mod support;
 
 use glam::Vec3;
 use granflow::stepper::Stepper;
+use serde_json::Value;
 use support::*;
 
 const RADIUS: f32 = 0.005;
@@ -19,17 +22,52 @@ const STIFFNESS: f64 = 1e5;
 /// η_r of the materials here, the case format's default.
 const DEFAULT_ROLLING_DAMPING: f64 = 0.3;
 
+const YOUNGS: f64 = 1e8;
+
 fn mass() -> f64 {
     2500.0 * 4.0 / 3.0 * std::f64::consts::PI * (RADIUS as f64).powi(3)
 }
 
+/// The normal law of a test's material (e = 0.5, μ, μ_r as above).
+#[derive(Clone, Copy, Debug)]
+enum Law {
+    /// k_n = `STIFFNESS`.
+    Linear,
+    /// E = `YOUNGS`, ν = 0.3, against a wall of the same material: E* = E / (2 (1 - ν²)).
+    Hertz,
+}
+
+const LAWS: [Law; 2] = [Law::Linear, Law::Hertz];
+
+impl Law {
+    fn material(self) -> Value {
+        match self {
+            Law::Linear => linear_material(STIFFNESS, 0.5, FRICTION, ROLLING),
+            Law::Hertz => hertz_material(YOUNGS, 0.5, FRICTION, ROLLING),
+        }
+    }
+
+    /// The overlap that carries a normal force `force` on the floor, and the tangent stiffness
+    /// S_n there: F / k_n and k_n, or (3 F / (4 E* sqrt(R)))^(2/3) and 2 E* sqrt(R δ).
+    fn resting(self, force: f64) -> (f64, f64) {
+        match self {
+            Law::Linear => (force / STIFFNESS, STIFFNESS),
+            Law::Hertz => {
+                let (e_star, r) = (YOUNGS / (2.0 * (1.0 - 0.3f64.powi(2))), RADIUS as f64);
+                let overlap = (3.0 * force / (4.0 * e_star * r.sqrt())).powf(2.0 / 3.0);
+                (overlap, 2.0 * e_star * (r * overlap).sqrt())
+            }
+        }
+    }
+}
+
 /// Acceleration down a slope of α degrees, by least squares on v(t) over [0.05, 0.2] s, and the
 /// displacement over the whole run.
-fn slope(alpha_deg: f64) -> (f64, f64) {
+fn slope(law: Law, alpha_deg: f64) -> (f64, f64) {
     let a = alpha_deg.to_radians();
     let gravity = [G * a.sin(), 0.0, -G * a.cos()];
-    let world = world(&base_case(linear_material(STIFFNESS, 0.5, FRICTION, ROLLING), gravity, floor_plane(), 0.02));
-    let settled = RADIUS as f64 - mass() * G * a.cos() / STIFFNESS;
+    let world = world(&base_case(law.material(), gravity, floor_plane(), 0.02));
+    let settled = RADIUS as f64 - law.resting(mass() * G * a.cos()).0;
     let mut s = stepper(&world, &[sphere(Vec3::new(0.0, 0.0, settled as f32), RADIUS, Vec3::ZERO)], 1);
     let dt = world.timing.dt;
     let (mut t, mut sums) = (0.0, [0.0f64; 5]);
@@ -53,13 +91,17 @@ fn slope(alpha_deg: f64) -> (f64, f64) {
 #[test]
 fn at_rest_below_the_rolling_friction_angle() {
     let alpha = 0.8 * ROLLING.atan().to_degrees();
-    let (accel, displacement) = slope(alpha);
-    // Free rolling would cover ½ (5/7) g sin α t² = 11 mm in 0.2 s; held, it moves by the spring's
-    // wind-up only.
-    let free = 0.5 * 5.0 / 7.0 * G * alpha.to_radians().sin() * 0.04;
-    println!("α = {alpha:.2}°: a = {accel:.3e} m/s², displacement {displacement:.3e} m (free rolling {free:.3e} m)");
-    assert!(displacement.abs() < 1e-3 * free, "crept {displacement} m");
-    assert!(accel.abs() < 1e-3 * G, "a = {accel}");
+    for law in LAWS {
+        let (accel, displacement) = slope(law, alpha);
+        // Free rolling would cover ½ (5/7) g sin α t² = 11 mm in 0.2 s; held, it moves by the
+        // spring's wind-up only.
+        let free = 0.5 * 5.0 / 7.0 * G * alpha.to_radians().sin() * 0.04;
+        println!(
+            "{law:?}, α = {alpha:.2}°: a = {accel:.3e} m/s², displacement {displacement:.3e} m (free rolling {free:.3e} m)"
+        );
+        assert!(displacement.abs() < 1e-3 * free, "{law:?}: crept {displacement} m");
+        assert!(accel.abs() < 1e-3 * G, "{law:?}: a = {accel}");
+    }
 }
 
 #[test]
@@ -68,12 +110,14 @@ fn rolls_without_slip_between_the_angles() {
         let a = alpha.to_radians();
         assert!(a.tan() <= 3.5 * FRICTION - 2.5 * ROLLING);
         let expected = 5.0 / 7.0 * G * (a.sin() - ROLLING * a.cos());
-        let (accel, _) = slope(alpha);
-        println!(
-            "α = {alpha}°: rolling a = {accel:.5} m/s², theory {expected:.5} ({:+.3} %)",
-            (accel / expected - 1.0) * 100.0
-        );
-        assert!(rel(accel, expected) < 0.01);
+        for law in LAWS {
+            let (accel, _) = slope(law, alpha);
+            println!(
+                "{law:?}, α = {alpha}°: rolling a = {accel:.5} m/s², theory {expected:.5} ({:+.3} %)",
+                (accel / expected - 1.0) * 100.0
+            );
+            assert!(rel(accel, expected) < 0.01, "{law:?} at {alpha}°");
+        }
     }
 }
 
@@ -83,21 +127,29 @@ fn slides_beyond_the_slip_angle() {
         let a = alpha.to_radians();
         assert!(a.tan() > 3.5 * FRICTION - 2.5 * ROLLING);
         let expected = G * (a.sin() - FRICTION * a.cos());
-        let (accel, _) = slope(alpha);
-        println!(
-            "α = {alpha}°: sliding a = {accel:.5} m/s², theory {expected:.5} ({:+.3} %)",
-            (accel / expected - 1.0) * 100.0
-        );
-        assert!(rel(accel, expected) < 0.01);
+        for law in LAWS {
+            let (accel, _) = slope(law, alpha);
+            println!(
+                "{law:?}, α = {alpha}°: sliding a = {accel:.5} m/s², theory {expected:.5} ({:+.3} %)",
+                (accel / expected - 1.0) * 100.0
+            );
+            assert!(rel(accel, expected) < 0.01, "{law:?} at {alpha}°");
+        }
     }
 }
 
 #[test]
 fn rolling_sphere_stops_at_the_predicted_distance() {
+    for law in LAWS {
+        stops_at_the_predicted_distance(law);
+    }
+}
+
+fn stops_at_the_predicted_distance(law: Law) {
     let v0 = 0.2f32;
-    let world =
-        world(&base_case(linear_material(STIFFNESS, 0.5, FRICTION, ROLLING), [0.0, 0.0, -G], floor_plane(), 0.02));
-    let settled = RADIUS as f64 - mass() * G / STIFFNESS;
+    let world = world(&base_case(law.material(), [0.0, 0.0, -G], floor_plane(), 0.02));
+    let (resting_overlap, resting_stiffness) = law.resting(mass() * G);
+    let settled = RADIUS as f64 - resting_overlap;
     let mut s = stepper(&world, &[sphere(Vec3::new(0.0, 0.0, settled as f32), RADIUS, Vec3::new(v0, 0.0, 0.0))], 1);
     // Rolling without slip from the start: ω_y = v / R.
     s.state_mut().particles.angular_velocity[0] = Vec3::new(0.0, v0 / RADIUS, 0.0).extend(0.0);
@@ -116,29 +168,47 @@ fn rolling_sphere_stops_at_the_predicted_distance() {
     }
     let p = &s.state().particles;
     let distance = p.position[0].x as f64 + p.position_residual[0].x as f64;
-    let expected = 7.0 * (v0 as f64).powi(2) / (10.0 * ROLLING * G);
+    // A constant torque M_max = μ_r R m g from the start stops the sphere after 7 v0² / (10 μ_r g).
+    // The EPSD spring of the new contact first winds up, k_r ω0 Δt a step, and while it is below
+    // M_max the torque is the spring's less the dashpot's, c_r ω0 with c_r = 2 η_r sqrt(I_r k_r)
+    // and I_r = 7/5 m R² (model C of Ai et al. 2011, as LIGGGHTS' epsd): the n steps before the
+    // cap take the angular impulse n Δt (c_r ω0 + ½ (n + 1) k_r ω0 Δt - M_max) more than M_max
+    // would. Only the rolling torque turns the sphere about its contact point, so its speed once
+    // rolling is v0 less that impulse over 7/5 m R (linear here: the first step reaches the cap).
+    let (m, r, omega0) = (mass(), RADIUS as f64, v0 as f64 / RADIUS as f64);
+    let limit = ROLLING * r * m * G;
+    let rolling_stiffness = 2.25 * resting_stiffness * (ROLLING * r).powi(2);
+    let dashpot = 2.0 * DEFAULT_ROLLING_DAMPING * (1.4 * m * r * r * rolling_stiffness).sqrt();
+    let below_cap = (limit / (rolling_stiffness * omega0 * dt)).floor();
+    let extra = below_cap * dt * (dashpot * omega0 + 0.5 * (below_cap + 1.0) * rolling_stiffness * omega0 * dt - limit);
+    let rolling_speed = v0 as f64 - extra / (1.4 * m * r);
+    let expected = 7.0 * rolling_speed.powi(2) / (10.0 * ROLLING * G);
     println!(
-        "stopped after {distance:.5} m, theory {expected:.5} m ({:+.3} %), final v = {:.2e} m/s",
+        "{law:?}: {below_cap} steps below the cap, {:.3} % of v0 lost to the winding dashpot",
+        (1.0 - rolling_speed / v0 as f64) * 100.0
+    );
+    println!(
+        "{law:?}: stopped after {distance:.5} m, theory {expected:.5} m ({:+.3} %), final v = {:.2e} m/s",
         (distance / expected - 1.0) * 100.0,
         p.velocity[0].x
     );
-    assert!(rel(distance, expected) < 0.01);
-    assert!(p.velocity[0].x.abs() < 1e-4);
+    assert!(rel(distance, expected) < 0.01, "{law:?}");
+    assert!(p.velocity[0].x.abs() < 1e-4, "{law:?}");
     // Once stopped, the EPSD spring, wound to M_max = μ_r R F_n, gives its angle M_max / k_r back
-    // (k_r = 2.25 k_n μ_r² R²) as a damped oscillation of damping ratio η_r about the contact
-    // point: the first swing back overshoots by exp(-π η_r / sqrt(1 - η_r²)), and the sphere
-    // comes to rest M_max / k_r back. As distances rolled, R times the angles.
-    let unwound = mass() * G / (2.25 * STIFFNESS * ROLLING);
+    // (k_r = 2.25 S_n μ_r² R², S_n at the resting overlap) as a damped oscillation of damping ratio
+    // η_r about the contact point: the first swing back overshoots by exp(-π η_r / sqrt(1 - η_r²)),
+    // and the sphere comes to rest M_max / k_r back. As distances rolled, R times the angles.
+    let unwound = mass() * G / (2.25 * resting_stiffness * ROLLING);
     let overshoot =
         (-std::f64::consts::PI * DEFAULT_ROLLING_DAMPING / (1.0 - DEFAULT_ROLLING_DAMPING.powi(2)).sqrt()).exp();
     let (swing, rest) = ((largest - smallest_since) * RADIUS as f64, (largest - angle) * RADIUS as f64);
     println!(
-        "after stopping: swung back {swing:.4e} m, theory {:.4e} m ({:+.2} %); at rest {rest:.4e} m back, theory \
-         {unwound:.4e} m ({:+.2} %)",
+        "{law:?}: after stopping: swung back {swing:.4e} m, theory {:.4e} m ({:+.2} %); at rest {rest:.4e} m back, \
+         theory {unwound:.4e} m ({:+.2} %)",
         unwound * (1.0 + overshoot),
         (swing / (unwound * (1.0 + overshoot)) - 1.0) * 100.0,
         (rest / unwound - 1.0) * 100.0
     );
-    assert!(rel(swing, unwound * (1.0 + overshoot)) < 0.02);
-    assert!(rel(rest, unwound) < 0.02);
+    assert!(rel(swing, unwound * (1.0 + overshoot)) < 0.02, "{law:?}");
+    assert!(rel(rest, unwound) < 0.02, "{law:?}");
 }
