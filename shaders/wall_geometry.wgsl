@@ -6,7 +6,35 @@ struct ClosestPoint {
     feature: u32,
 }
 
-fn closest_point_on_triangle(p: vec3<f32>, a: vec3<f32>, b: vec3<f32>, c: vec3<f32>) -> ClosestPoint {
+// Triangle abc relabelled, keeping its cycle, from the vertex opposite its longest edge, whose two
+// edges meet at the largest angle (physics::wall_geometry::from_largest_angle).
+struct Triangle {
+    a: vec3<f32>,
+    b: vec3<f32>,
+    c: vec3<f32>,
+}
+
+fn from_largest_angle(a: vec3<f32>, b: vec3<f32>, c: vec3<f32>) -> Triangle {
+    let ab = b - a;
+    let bc = c - b;
+    let ca = a - c;
+    let ab2 = dot(ab, ab);
+    let bc2 = dot(bc, bc);
+    let ca2 = dot(ca, ca);
+    if ab2 >= bc2 && ab2 >= ca2 {
+        return Triangle(c, a, b);
+    }
+    if bc2 >= ca2 {
+        return Triangle(a, b, c);
+    }
+    return Triangle(b, c, a);
+}
+
+fn closest_point_on_triangle(p: vec3<f32>, a_in: vec3<f32>, b_in: vec3<f32>, c_in: vec3<f32>) -> ClosestPoint {
+    let t = from_largest_angle(a_in, b_in, c_in);
+    let a = t.a;
+    let b = t.b;
+    let c = t.c;
     let ab = b - a;
     let ac = c - a;
     let ap = p - a;
@@ -108,7 +136,8 @@ fn lies_on_triangle(point: vec3<f32>, a: vec3<f32>, b: vec3<f32>, c: vec3<f32>, 
 }
 
 fn unit_normal(a: vec3<f32>, b: vec3<f32>, c: vec3<f32>) -> vec3<f32> {
-    let n = cross(b - a, c - a);
+    let t = from_largest_angle(a, b, c);
+    let n = cross(t.b - t.a, t.c - t.a);
     return n * (1.0 / sqrt(dot(n, n)));
 }
 

@@ -29,6 +29,36 @@ fn pressed(walls: serde_json::Value, x: f32, y: f32, velocity: Vec3) -> (Vec3, V
     (st.particles.force[0].truncate(), st.particles.torque[0].truncate(), contacts)
 }
 
+/// On the GPU (lavapipe in CI; skipped without an adapter), `steps` steps of the one sphere
+/// `start` in `world` end in the CPU's state: the centres within 10⁻⁸ m and the velocities within
+/// 10⁻⁶ of `speed`. Returns the CPU's centre, or None where the check was skipped.
+fn assert_gpu_follows_cpu(
+    world: &std::sync::Arc<granflow::world::World>,
+    start: granflow::world::particles::NewParticle,
+    steps: usize,
+    label: &str,
+    speed: f32,
+) -> Option<Vec3> {
+    let ctx = gpu_or_skip()?;
+    let mut cpu = stepper(world, &[start], 1);
+    step(&mut cpu, steps);
+    let initial = stepper(world, &[start], 1).state().clone();
+    let mut gpu = granflow::gpu::stepper::GpuStepper::new(ctx, world.clone(), initial).expect("the GPU takes the case");
+    let mut totals = granflow::record::Totals::default();
+    for _ in 0..steps {
+        gpu.step(&mut totals).expect("no blow-up");
+    }
+    let (on_gpu, on_cpu) = (&gpu.state().particles, &cpu.state().particles);
+    let (x_gpu, x_cpu) = (on_gpu.position[0].truncate(), on_cpu.position[0].truncate());
+    let (v_gpu, v_cpu) = (on_gpu.velocity[0].truncate(), on_cpu.velocity[0].truncate());
+    println!("{label} after {steps} steps: GPU x {x_gpu}, v {v_gpu}; CPU x {x_cpu}, v {v_cpu}");
+    assert!(
+        (x_gpu - x_cpu).length() < 1e-8 && (v_gpu - v_cpu).length() < 1e-6 * speed,
+        "{label}: the GPU's state differs"
+    );
+    Some(x_cpu)
+}
+
 #[test]
 fn flat_mesh_equals_a_plane() {
     let stl = flat_mesh_stl("flat-mesh", -0.05, -0.05, 0.1, 0.0, 10);
@@ -221,23 +251,71 @@ fn a_sphere_sliding_across_a_concave_fold_keeps_its_energy() {
     }
     // On the GPU (lavapipe in CI), the first 0.1 s at 1°, over the fold and 2 mm up the rising
     // face: the same state as the CPU's.
-    let Some(ctx) = gpu_or_skip() else { return };
     let (world, start) = concave_fold(1.0, 0.0);
-    let steps = (0.1 / world.timing.dt) as usize;
-    let mut cpu = stepper(&world, &[start], 1);
-    step(&mut cpu, steps);
-    let initial = stepper(&world, &[start], 1).state().clone();
-    let mut gpu = granflow::gpu::stepper::GpuStepper::new(ctx, world.clone(), initial).expect("the GPU takes the case");
-    let mut totals = granflow::record::Totals::default();
-    for _ in 0..steps {
-        gpu.step(&mut totals).expect("no blow-up");
+    if let Some(x) = assert_gpu_follows_cpu(&world, start, (0.1 / world.timing.dt) as usize, "fold 1°", 0.05) {
+        assert!(x.x > 0.0015, "past the fold");
     }
-    let (on_gpu, on_cpu) = (&gpu.state().particles, &cpu.state().particles);
-    let (x_gpu, x_cpu) = (on_gpu.position[0].truncate(), on_cpu.position[0].truncate());
-    let (v_gpu, v_cpu) = (on_gpu.velocity[0].truncate(), on_cpu.velocity[0].truncate());
-    println!("fold 1° after {steps} steps: GPU x {x_gpu}, v {v_gpu}; CPU x {x_cpu}, v {v_cpu}");
-    assert!(x_cpu.x > 0.0015, "past the fold");
-    assert!((x_gpu - x_cpu).length() < 1e-8 && (v_gpu - v_cpu).length() < 1e-6 * 0.05, "the GPU's state differs");
+}
+
+/// The lower half of a cylinder of radius `rc` about y as a CAD exporter tessellates it: `facets`
+/// chords over 180°, each a strip from y = -0.05 to 0.05 m split by its diagonal into two
+/// triangles, slivers whose long edges meet at the strip's width over its length.
+fn trough_triangles(rc: f64, facets: usize) -> Vec<[[f64; 3]; 3]> {
+    let on = |t: f64, y: f64| [rc * t.sin(), y, -rc * t.cos()];
+    let step = std::f64::consts::PI / facets as f64;
+    (0..facets)
+        .flat_map(|k| {
+            let (t0, t1) =
+                (-std::f64::consts::FRAC_PI_2 + k as f64 * step, -std::f64::consts::FRAC_PI_2 + (k + 1) as f64 * step);
+            [[on(t0, -0.05), on(t1, -0.05), on(t1, 0.05)], [on(t0, -0.05), on(t1, 0.05), on(t0, 0.05)]]
+        })
+        .collect()
+}
+
+#[test]
+fn a_sphere_rocking_in_a_finely_tessellated_trough_keeps_its_energy() {
+    // A trough of R_c = 50 mm = 10 r in 1° facets, 0.87 mm by 100 mm, each two slivers whose long
+    // edges meet at 0.5°; frictionless, undamped, k = 2500 N/m. The sphere, released at rest 14.5°
+    // up (over a facet's middle, at its resting overlap), rocks for 1 s, across some 120 folds:
+    // its energy stays within 10⁻³ of the release energy m g h, and the wall force along the
+    // trough below 10⁻³ of its weight (measured: 3.1×10⁻⁵ and 1.2×10⁻⁵). Before triangles were
+    // labelled from their largest angle, the slivers' face points, built on their two long edges,
+    // erred by up to 10 µm along the strip: the normals tilted, two facets' tangent planes met off
+    // their fold line, and the wedge they share counted in one step and not in the next
+    // (measured: 6.6×10⁻² of m g h, an along-trough force of 1.6×10⁻² m g).
+    // On the GPU (lavapipe in CI) the first 0.1 s end in the CPU's state.
+    let (rc, facets) = (0.05f64, 180usize);
+    let walls = mesh_wall(mesh_stl("trough", &trough_triangles(rc, facets)));
+    let world = world(&base_case(linear_material(FOLD_STIFFNESS, 1.0, 0.0, 0.0), [0.0, 0.0, -9.81], walls, 0.02));
+    let (r, g) = (RADIUS as f64, 9.81);
+    let mass = sphere(Vec3::ZERO, RADIUS, Vec3::ZERO).mass as f64;
+    let facet = std::f64::consts::PI / facets as f64;
+    let angle = ((14.5f64.to_radians() / facet).floor() + 0.5) * facet;
+    let centre = rc * (0.5 * facet).cos() - r + mass * g / FOLD_STIFFNESS;
+    let start =
+        sphere(Vec3::new((centre * angle.sin()) as f32, 0.0005, (-centre * angle.cos()) as f32), RADIUS, Vec3::ZERO);
+    let release = mass * g * centre * (1.0 - angle.cos());
+    let mut s = stepper(&world, &[start], 1);
+    let mut totals = granflow::record::Totals::default();
+    let mut energy = |s: &mut granflow::cpu::CpuStepper| {
+        s.step(&mut totals).expect("no blow-up");
+        let along = s.wall_forces()[0].y.abs() as f64;
+        let st = s.state();
+        let z = st.particles.position[0].z as f64 + st.particles.position_residual[0].z as f64;
+        (st.particles.kinetic_energy() + mass * g * z + st.elastic_energy, along)
+    };
+    let (e0, _) = energy(&mut s);
+    let (mut drift, mut along) = (0.0f64, 0.0f64);
+    for _ in 0..(1.0 / world.timing.dt) as usize {
+        let (e, f) = energy(&mut s);
+        drift = drift.max((e - e0).abs() / release);
+        along = along.max(f / (mass * g));
+    }
+    let x = s.state().particles.position[0];
+    println!("after 1 s: energy drift {drift:.3e} of m g h, largest force along the trough {along:.3e} m g, at {x}");
+    assert!(drift < 1e-3, "the energy drifted by {drift:.3e} of m g h");
+    assert!(along < 1e-3, "a force along the trough of {along:.3e} m g");
+    assert_gpu_follows_cpu(&world, start, (0.1 / world.timing.dt) as usize, "trough", 0.1);
 }
 
 /// The force on the first wall averaged over `average` steps after `settle` steps.
@@ -429,7 +507,7 @@ fn impacts_on_a_roll_and_on_a_drum_from_both_sides_follow_hertz_with_the_curved_
 /// (`contact` "outside": a roll, "inside": a drum) of radius 2r about y from y = -end to y = end:
 /// the peak overlap is Hertz's for the contact radius `r_eff` within 1 %, and the sphere leaves
 /// along the normal at v0 within 1 %, its centre beyond the end throughout. On the GPU (lavapipe
-/// in CI) the same impact ends with the CPU's velocity within 10⁻⁵ of v0.
+/// in CI) the same impact ends in the CPU's state (`assert_gpu_follows_cpu`).
 fn head_on_impact_at_a_cylinder_end(contact: &str, point: glam::DVec3, normal: glam::DVec3, r_eff: f64) {
     let (youngs, poisson, v0) = (1e8f64, 0.3f64, 0.5f64);
     let (r, roll, end) = (RADIUS as f64, 2.0 * RADIUS as f64, 0.05f64);
@@ -459,18 +537,7 @@ fn head_on_impact_at_a_cylinder_end(contact: &str, point: glam::DVec3, normal: g
     println!("{contact} cylinder at {point}: δ_max {deepest:.5e} m (Hertz {expected:.5e}), rebound {rebound} m/s");
     assert!(rel(deepest, expected) < 0.01, "peak overlap {deepest:.4e} m against {expected:.4e} m");
     assert!((rebound - normal * v0).length() < 0.01 * v0, "rebound {rebound} m/s");
-    let Some(ctx) = gpu_or_skip() else { return };
-    let state = s.state().clone();
-    let initial = stepper(&world, &[p], 1).state().clone();
-    let mut gpu = granflow::gpu::stepper::GpuStepper::new(ctx, world.clone(), initial).expect("the GPU takes the case");
-    let mut totals = granflow::record::Totals::default();
-    for _ in 0..state.step {
-        gpu.step(&mut totals).expect("no blow-up");
-    }
-    let on_gpu = gpu.state().particles.velocity[0].truncate().as_dvec3();
-    let cpu = state.particles.velocity[0].truncate().as_dvec3();
-    println!("on the GPU: rebound {on_gpu} m/s (CPU {cpu} m/s)");
-    assert!((on_gpu - cpu).length() < 1e-5 * v0, "GPU rebound {on_gpu} m/s against the CPU's {cpu} m/s");
+    assert_gpu_follows_cpu(&world, p, s.state().step as usize, &format!("{contact} cylinder at {point}"), v0 as f32);
 }
 
 /// The rim, head-on along its normal at 45° to the axis: an edge of the cylinder with its curved
@@ -559,16 +626,7 @@ fn a_sphere_grazing_a_drum_over_its_end_keeps_its_energy() {
     assert_eq!(features, [FEATURE_FACE, FEATURE_EDGE], "the outside surface, then the rim");
     assert!(change.abs() < 0.01 * approach, "kinetic energy changed by {change:.3e} J, ½ m v_n² = {approach:.3e} J");
     assert!(s.state().particles.angular_velocity[0].truncate().length() == 0.0, "frictionless: no spin");
-    let Some(ctx) = gpu_or_skip() else { return };
-    let initial = stepper(&world, &[p], 1).state().clone();
-    let mut gpu = granflow::gpu::stepper::GpuStepper::new(ctx, world.clone(), initial).expect("the GPU takes the case");
-    let mut totals = granflow::record::Totals::default();
-    for _ in 0..steps {
-        gpu.step(&mut totals).expect("no blow-up");
-    }
-    let on_gpu = gpu.state().particles.velocity[0].truncate();
-    println!("on the GPU: {on_gpu} m/s (CPU {v} m/s)");
-    assert!((on_gpu - v).length() < 1e-5 * along, "GPU velocity {on_gpu} m/s against the CPU's {v} m/s");
+    assert_gpu_follows_cpu(&world, p, steps, "grazing", along);
 }
 
 #[test]

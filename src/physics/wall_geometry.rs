@@ -12,9 +12,27 @@ pub struct ClosestPoint {
     pub feature: u32,
 }
 
+/// Triangle abc relabelled, keeping its cycle, from the vertex opposite its longest edge: the
+/// two edges from it meet at the largest angle, so what is built on them (the normal, Ericson's
+/// face point) rounds relative to the result even for a sliver, whose two long edges are nearly
+/// parallel. On half a 100 mm × 0.87 mm strip of a CAD cylinder (0.5° between its long edges),
+/// built on those edges, the face point of a point 5 mm above it came out up to 10 µm along the
+/// strip.
+fn from_largest_angle(a: Vec3A, b: Vec3A, c: Vec3A) -> (Vec3A, Vec3A, Vec3A) {
+    let (ab2, bc2, ca2) = ((b - a).length_squared(), (c - b).length_squared(), (a - c).length_squared());
+    if ab2 >= bc2 && ab2 >= ca2 {
+        (c, a, b)
+    } else if bc2 >= ca2 {
+        (a, b, c)
+    } else {
+        (b, c, a)
+    }
+}
+
 /// Closest point of triangle abc to p, by Voronoi regions (Ericson 5.1.5), with the feature
-/// (face interior, edge, vertex) that holds it.
+/// (face interior, edge, vertex) that holds it; the vertices taken `from_largest_angle`.
 pub fn closest_point_on_triangle(p: Vec3A, a: Vec3A, b: Vec3A, c: Vec3A) -> ClosestPoint {
+    let (a, b, c) = from_largest_angle(a, b, c);
     let ab = b - a;
     let ac = c - a;
     let ap = p - a;
@@ -121,8 +139,10 @@ impl TriangleContact {
     }
 }
 
+/// The unit normal of `triangle`, oriented as (b - a) × (c - a), from its best-conditioned edges.
 fn unit_normal(triangle: [Vec3A; 3]) -> Vec3A {
     let [a, b, c] = triangle;
+    let (a, b, c) = from_largest_angle(a, b, c);
     (b - a).cross(c - a).normalize()
 }
 
@@ -231,6 +251,33 @@ mod tests {
         assert!((hyp.point - Vec3A::new(0.5, 0.5, 0.0)).length() < 1e-7 && hyp.feature == FEATURE_EDGE);
         let vertex = closest_point_on_triangle(Vec3A::new(-1.0, -1.0, 2.0), a, b, c);
         assert_eq!(vertex, ClosestPoint { point: a, feature: FEATURE_VERTEX });
+    }
+
+    /// Both halves of a 100 mm × 0.87 mm strip of a CAD cylinder (1° of a 50 mm radius), a point
+    /// 5 mm inside it over each half, 0.5 mm from the strip's middle, in every vertex order: the
+    /// face point is the f64 foot of the point on the plane within 10⁻⁹ m (built on the two long
+    /// edges: up to 1.0×10⁻⁵ m off, by the vertex order).
+    #[test]
+    fn face_points_of_slivers_are_exact_to_rounding() {
+        use glam::DVec3;
+        let (rc, t0, t1) = (0.05f64, 10f64.to_radians(), 11f64.to_radians());
+        let on = |t: f64, y: f64| DVec3::new(rc * t.sin(), y, -rc * t.cos());
+        let halves = [[on(t0, -0.05), on(t1, -0.05), on(t1, 0.05)], [on(t0, -0.05), on(t1, 0.05), on(t0, 0.05)]];
+        for (half, shift) in halves.iter().zip([0.25, -0.25]) {
+            let normal = (half[1] - half[0]).cross(half[2] - half[0]).normalize();
+            let t = 0.5 * (t0 + t1) + shift * (t1 - t0);
+            let p = DVec3::new(0.045 * t.sin(), 0.0005, -0.045 * t.cos());
+            let foot = p - normal * (p - half[0]).dot(normal);
+            for [i, j, k] in [[0, 1, 2], [1, 2, 0], [2, 0, 1], [0, 2, 1]] {
+                let about_p = |v: DVec3| (v - p).as_vec3a();
+                let cp = closest_point_on_triangle(Vec3A::ZERO, about_p(half[i]), about_p(half[j]), about_p(half[k]));
+                let error = (cp.point.as_dvec3() - (foot - p)).length();
+                assert!(
+                    cp.feature == FEATURE_FACE && error < 1e-9,
+                    "{half:?} in order {i}{j}{k}: {cp:?}, {error:.3e} m off"
+                );
+            }
+        }
     }
 
     #[test]
