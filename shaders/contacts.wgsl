@@ -444,8 +444,17 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         var duplicate = false;
         let prim = primitives[cand.primitive];
         if prim.kind == PRIMITIVE_TRIANGLE {
+            // On a nearer candidate's triangle, the point is no contact of its own
+            // (physics::wall_geometry::lies_on_triangle); else the accepted contacts' rules.
+            for (var j = 0u; j < k; j += 1u) {
+                let nearer = primitives[candidates[j].primitive];
+                if nearer.kind == PRIMITIVE_TRIANGLE && lies_on_triangle(cand.point, nearer.a, nearer.b, nearer.c, radius) {
+                    duplicate = true;
+                    break;
+                }
+            }
             let contact = TriangleContact(cand.point, cand.offset, cand.feature, prim.a, prim.b, prim.c);
-            for (var a = 0u; a < n_accepted; a += 1u) {
+            for (var a = 0u; a < n_accepted && !duplicate; a += 1u) {
                 let other_cand = candidates[accepted[a]];
                 let other = primitives[other_cand.primitive];
                 if other.kind == PRIMITIVE_TRIANGLE && is_duplicate_contact(

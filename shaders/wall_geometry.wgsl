@@ -165,8 +165,7 @@ fn is_flat(contact: TriangleContact, radius: f32) -> bool {
 // Whether a candidate triangle contact duplicates an accepted one (the rules of the CPU's
 // physics::wall_geometry::is_duplicate_contact).
 fn is_duplicate_contact(candidate: TriangleContact, accepted: TriangleContact, radius: f32) -> bool {
-    if lies_on_triangle(candidate.point, accepted.a, accepted.b, accepted.c, radius)
-        || lies_on_triangle(accepted.point, candidate.a, candidate.b, candidate.c, radius) {
+    if lies_on_triangle(accepted.point, candidate.a, candidate.b, candidate.c, radius) {
         return true;
     }
     let in_accepted_plane = lies_in_plane_of(candidate.point, accepted.a, accepted.b, accepted.c, radius);

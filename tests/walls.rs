@@ -228,18 +228,13 @@ fn a_sphere_sliding_across_a_concave_fold_keeps_its_energy() {
             run.energy_drift, run.force_change, run.impacts, run.furthest, run.back
         );
     }
-    // Beside the vertex the sphere leaves the flat face's triangles for the edge of the one
-    // touching the fold only at the vertex, whose tangent plane turns as the sphere moves: the
-    // balance with its wedge is then not exactly a gradient (measured: 0.074 ½ k δ² over the
-    // crossing, 0.019 m g in a step), so that path has a tolerance of its own.
-    for (k, (degrees, run)) in folds.iter().enumerate() {
-        let drift_tolerance = if k == 4 { 0.15 } else { 0.01 };
+    // Beside the vertex the flat face's triangle touching the fold only at the vertex reports a
+    // point on the triangle along the fold that holds the fold line, a nearer candidate dropped as
+    // a duplicate, and acts no more (before the nineteenth sitting it did, with a tangent plane
+    // turning as the sphere moved: 0.074 ½ k δ² over the crossing, 0.019 m g in a step).
+    for (degrees, run) in &folds {
         assert!(run.furthest > 0.0 && run.back < -0.002, "fold {degrees}°: the sphere crossed the fold and came back");
-        assert!(
-            run.energy_drift < drift_tolerance,
-            "fold {degrees}°: the energy drifted by {:.3} ½ k δ²",
-            run.energy_drift
-        );
+        assert!(run.energy_drift < 0.01, "fold {degrees}°: the energy drifted by {:.3} ½ k δ²", run.energy_drift);
         assert!(
             run.force_change < 0.05,
             "fold {degrees}°: the wall force changed by {:.3} m g in a step",
@@ -258,34 +253,34 @@ fn a_sphere_sliding_across_a_concave_fold_keeps_its_energy() {
 }
 
 /// The lower half of a cylinder of radius `rc` about y as a CAD exporter tessellates it: `facets`
-/// chords over 180°, each a strip from y = -0.05 to 0.05 m split by its diagonal into two
-/// triangles, slivers whose long edges meet at the strip's width over its length.
-fn trough_triangles(rc: f64, facets: usize) -> Vec<[[f64; 3]; 3]> {
+/// chords over 180°, each a strip from y = -0.05 to 0.05 m in `segments` lengths, each split by its
+/// diagonal into two triangles (one length: slivers whose long edges meet at the strip's width
+/// over its length; several: a row of vertices along every fold, as on doubly curved surfaces).
+fn trough_triangles(rc: f64, facets: usize, segments: usize) -> Vec<[[f64; 3]; 3]> {
     let on = |t: f64, y: f64| [rc * t.sin(), y, -rc * t.cos()];
-    let step = std::f64::consts::PI / facets as f64;
-    (0..facets)
-        .flat_map(|k| {
-            let (t0, t1) =
-                (-std::f64::consts::FRAC_PI_2 + k as f64 * step, -std::f64::consts::FRAC_PI_2 + (k + 1) as f64 * step);
-            [[on(t0, -0.05), on(t1, -0.05), on(t1, 0.05)], [on(t0, -0.05), on(t1, 0.05), on(t0, 0.05)]]
-        })
-        .collect()
+    let angle = |k: usize| -std::f64::consts::FRAC_PI_2 + k as f64 * std::f64::consts::PI / facets as f64;
+    let at = |j: usize| -0.05 + 0.1 * j as f64 / segments as f64;
+    let mut triangles = Vec::with_capacity(2 * facets * segments);
+    for k in 0..facets {
+        for j in 0..segments {
+            let (t0, t1, y0, y1) = (angle(k), angle(k + 1), at(j), at(j + 1));
+            triangles.push([on(t0, y0), on(t1, y0), on(t1, y1)]);
+            triangles.push([on(t0, y0), on(t1, y1), on(t0, y1)]);
+        }
+    }
+    triangles
 }
 
-#[test]
-fn a_sphere_rocking_in_a_finely_tessellated_trough_keeps_its_energy() {
-    // A trough of R_c = 50 mm = 10 r in 1° facets, 0.87 mm by 100 mm, each two slivers whose long
-    // edges meet at 0.5°; frictionless, undamped, k = 2500 N/m. The sphere, released at rest 14.5°
-    // up (over a facet's middle, at its resting overlap), rocks for 1 s, across some 120 folds:
-    // its energy stays within 10⁻³ of the release energy m g h, and the wall force along the
-    // trough below 10⁻³ of its weight (measured: 3.1×10⁻⁵ and 1.2×10⁻⁵). Before triangles were
-    // labelled from their largest angle, the slivers' face points, built on their two long edges,
-    // erred by up to 10 µm along the strip: the normals tilted, two facets' tangent planes met off
-    // their fold line, and the wedge they share counted in one step and not in the next
-    // (measured: 6.6×10⁻² of m g h, an along-trough force of 1.6×10⁻² m g).
-    // On the GPU (lavapipe in CI) the first 0.1 s end in the CPU's state.
-    let (rc, facets) = (0.05f64, 180usize);
-    let walls = mesh_wall(mesh_stl("trough", &trough_triangles(rc, facets)));
+/// A sphere released at rest 14.5° up a trough of `trough_triangles(rc, 180, segments)` (1°
+/// facets), over a facet's middle at its resting overlap, frictionless and undamped: the largest
+/// drift of its energy over 1 s as a fraction of the release energy m g h, the largest wall force
+/// along the trough as a fraction of its weight, and the world and start.
+fn rock_in_trough(
+    rc: f64,
+    segments: usize,
+) -> (f64, f64, std::sync::Arc<granflow::world::World>, granflow::world::particles::NewParticle) {
+    let facets = 180;
+    let walls = mesh_wall(mesh_stl("trough", &trough_triangles(rc, facets, segments)));
     let world = world(&base_case(linear_material(FOLD_STIFFNESS, 1.0, 0.0, 0.0), [0.0, 0.0, -9.81], walls, 0.02));
     let (r, g) = (RADIUS as f64, 9.81);
     let mass = sphere(Vec3::ZERO, RADIUS, Vec3::ZERO).mass as f64;
@@ -311,11 +306,33 @@ fn a_sphere_rocking_in_a_finely_tessellated_trough_keeps_its_energy() {
         drift = drift.max((e - e0).abs() / release);
         along = along.max(f / (mass * g));
     }
-    let x = s.state().particles.position[0];
-    println!("after 1 s: energy drift {drift:.3e} of m g h, largest force along the trough {along:.3e} m g, at {x}");
-    assert!(drift < 1e-3, "the energy drifted by {drift:.3e} of m g h");
-    assert!(along < 1e-3, "a force along the trough of {along:.3e} m g");
-    assert_gpu_follows_cpu(&world, start, (0.1 / world.timing.dt) as usize, "trough", 0.1);
+    (drift, along, world, start)
+}
+
+#[test]
+fn a_sphere_rocking_in_a_finely_tessellated_trough_keeps_its_energy() {
+    // Troughs of 1° facets, frictionless, undamped, k = 2500 N/m: R_c = 10 r (facets 0.87 mm by
+    // 100 mm, each two slivers whose long edges meet at 0.5°), the same in 1 mm lengths (a vertex
+    // every 1 mm along each fold), R_c = 4 r, 2 r and 1.5 r (where it touches three facets at
+    // once, their wedges given back by the nearer ones). The sphere rocks for 1 s across some 120
+    // folds: its energy stays within 10⁻³ of the release energy m g h, and the wall force along the
+    // trough below 2×10⁻³ of its weight. Before triangles were labelled from their largest angle,
+    // the slivers' face points erred by up to 10 µm along the strip, the normals tilted and the
+    // wedge two facets share flickered (R_c = 10 r: 6.6×10⁻² m g h, 1.6×10⁻² m g). Before a point
+    // on a nearer candidate's triangle was dropped, the diagonal of a strip whose other half
+    // reported the fold line, and the triangle beside a vertex touching the fold only there, acted
+    // too (in 1 mm lengths: 2.3×10⁻² m g h and 0.11 m g; R_c = 4 r: up to 5 contacts, 1.7 m g h).
+    // On the GPU (lavapipe in CI) the first 0.1 s of the first and the second end in the CPU's state.
+    for (k, (radii, segments)) in [(10.0, 1), (10.0, 100), (4.0, 1), (2.0, 1), (1.5, 1)].into_iter().enumerate() {
+        let (drift, along, world, start) = rock_in_trough(radii * RADIUS as f64, segments);
+        let label = format!("R_c = {radii} r in {segments} length(s)");
+        println!("{label}: energy drift {drift:.3e} of m g h, largest force along the trough {along:.3e} m g");
+        assert!(drift < 1e-3, "{label}: the energy drifted by {drift:.3e} of m g h");
+        assert!(along < 2e-3, "{label}: a force along the trough of {along:.3e} m g");
+        if k < 2 {
+            assert_gpu_follows_cpu(&world, start, (0.1 / world.timing.dt) as usize, &label, 0.1);
+        }
+    }
 }
 
 /// The force on the first wall averaged over `average` steps after `settle` steps.

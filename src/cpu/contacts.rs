@@ -23,7 +23,7 @@ use crate::layout::*;
 use crate::physics::capillary::{bridge_share, capillary_force, rupture_distance, viscous_bridge_force};
 use crate::physics::wall_geometry::{
     TriangleContact, closest_point_on_cylinder, closest_point_on_plane, closest_point_on_triangle,
-    distance_to_cylinder_solid, is_duplicate_contact, same_point_tolerance, shared_wedge_point,
+    distance_to_cylinder_solid, is_duplicate_contact, lies_on_triangle, same_point_tolerance, shared_wedge_point,
 };
 use crate::physics::{normal_force, rolling_torque, tangential_force};
 use crate::world::World;
@@ -467,7 +467,8 @@ fn select_wall_contacts(
         }
     }
     *found_out = found;
-    // De-duplicate: a triangle contact whose point lies on an accepted triangle is the same contact.
+    // De-duplicate: a triangle contact whose point lies on a nearer candidate's triangle is none
+    // of its own (`lies_on_triangle`), and one that repeats an accepted contact is that contact.
     let triangle_contact = |cand: &WallCandidate| {
         let prim = &inp.primitives[cand.primitive as usize];
         (prim.kind == PRIMITIVE_TRIANGLE).then(|| TriangleContact {
@@ -479,10 +480,14 @@ fn select_wall_contacts(
     };
     for k in 0..found {
         let duplicate = triangle_contact(&candidates[k]).is_some_and(|cand| {
-            accepted[..n_accepted]
+            candidates[..k]
                 .iter()
-                .filter_map(|&a| triangle_contact(&candidates[a]))
-                .any(|other| is_duplicate_contact(&cand, &other, radius))
+                .filter_map(triangle_contact)
+                .any(|nearer| lies_on_triangle(cand.point, nearer.triangle, radius))
+                || accepted[..n_accepted]
+                    .iter()
+                    .filter_map(|&a| triangle_contact(&candidates[a]))
+                    .any(|other| is_duplicate_contact(&cand, &other, radius))
         });
         if duplicate {
             continue;

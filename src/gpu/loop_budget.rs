@@ -206,7 +206,10 @@ pub fn contact_pass_bound(world: &World, lanes: u64) -> LoopBound {
         },
         LoopTerm { what: format!("wall candidates (up to {walls} primitives binned to one cell)"), passes: walls + 1 },
         LoopTerm { what: format!("sorting wall candidates ({w} kept)"), passes: walls * (w + 1) },
-        LoopTerm { what: "wall de-duplication".into(), passes: (w + 1) + w * (wall_slots + 1) },
+        LoopTerm {
+            what: "wall de-duplication: against the nearer candidates' triangles and the accepted contacts".into(),
+            passes: (w + 1) + w * (w + 1) / 2 + w * (wall_slots + 1),
+        },
         LoopTerm {
             what: format!("wedges shared with nearer wall contacts, each checked against the {w} candidates"),
             passes: wall_slots * (wall_slots + 1) + wall_slots * wall_slots * (w + 1),

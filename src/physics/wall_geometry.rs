@@ -113,8 +113,15 @@ pub fn same_point_tolerance(point: Vec3A, radius: f32) -> f32 {
     1e-4 * radius + 4.0 * f32::EPSILON * point.abs().max_element()
 }
 
-/// Whether `point` lies on `triangle`, to within `same_point_tolerance`.
-fn lies_on_triangle(point: Vec3A, triangle: [Vec3A; 3], radius: f32) -> bool {
+/// Whether `point` lies on `triangle`, to within `same_point_tolerance`. A candidate whose point
+/// lies on the triangle of a nearer candidate, accepted or itself dropped, is no contact of its
+/// own (`cpu::contacts::select_wall_contacts`): the distance to a triangle is convex over it, so
+/// from that point it falls towards the nearer triangle's closest point, and the point is no local
+/// minimum of the distance to the mesh. That is a shared edge or vertex of a flat or convex mesh,
+/// which every triangle around it reports, and an edge seen through a neighbour that was itself
+/// dropped: at a fold, the flat face's triangle that touches the fold line only at a vertex, or the
+/// diagonal of a CAD strip whose other half reports the fold line.
+pub fn lies_on_triangle(point: Vec3A, triangle: [Vec3A; 3], radius: f32) -> bool {
     let tolerance = same_point_tolerance(point, radius);
     let [a, b, c] = triangle;
     closest_point_on_triangle(point, a, b, c).point.distance_squared(point) <= tolerance * tolerance
@@ -151,12 +158,11 @@ fn lies_in_plane_of(point: Vec3A, triangle: [Vec3A; 3], radius: f32) -> bool {
     (point - triangle[0]).dot(unit_normal(triangle)).abs() <= same_point_tolerance(point, radius)
 }
 
-/// Whether a candidate triangle contact duplicates an accepted one. Candidates are visited nearest
-/// first, faces before edges before vertices, so each real contact is taken once. A candidate is
-/// the same contact when
-/// - its closest point lies on the accepted triangle (a shared edge or vertex of a flat or convex
-///   mesh), or the accepted point on the candidate's triangle (the same, where the roundings of
-///   two distances a fraction of a unit in the last place apart put the edge first);
+/// Whether a candidate triangle contact duplicates an accepted one, besides lying on a nearer
+/// candidate's triangle (`lies_on_triangle`). Candidates are visited nearest first, faces before
+/// edges before vertices, so each real contact is taken once. A candidate is the same contact when
+/// - the accepted point lies on the candidate's triangle (a shared edge or vertex, where the
+///   roundings of two distances a fraction of a unit in the last place apart put the edge first);
 /// - it is an edge or vertex contact whose point lies in the plane of an accepted face contact (a
 ///   neighbour's edge seen through the face of a flat mesh);
 /// - the two triangles are coplanar where they touch, each point in the other's plane, and one
@@ -165,9 +171,7 @@ fn lies_in_plane_of(point: Vec3A, triangle: [Vec3A; 3], radius: f32) -> bool {
 ///   particle in the corner of a hole touches two coplanar triangles' edges, neither flat, and
 ///   both act).
 pub fn is_duplicate_contact(candidate: &TriangleContact, accepted: &TriangleContact, radius: f32) -> bool {
-    if lies_on_triangle(candidate.point, accepted.triangle, radius)
-        || lies_on_triangle(accepted.point, candidate.triangle, radius)
-    {
+    if lies_on_triangle(accepted.point, candidate.triangle, radius) {
         return true;
     }
     let in_accepted_plane = lies_in_plane_of(candidate.point, accepted.triangle, radius);
