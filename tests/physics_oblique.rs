@@ -159,11 +159,9 @@ fn simulate(world: &Arc<World>, partner: Option<f32>, impact: &Impact) -> Outcom
         particles.push(sphere(Vec3::ZERO, r, Vec3::ZERO));
     }
     let mut s = stepper(world, &particles, 1);
-    let mut state = s.state().clone();
     for (k, w) in impact.spin.iter().enumerate().take(particles.len()) {
-        state.particles.angular_velocity[k].y = *w as f32;
+        s.state_mut().particles.angular_velocity[k].y = *w as f32;
     }
-    s = granflow::cpu::CpuStepper::new(world.clone(), state, 1);
     let gap = |s: &mut granflow::cpu::CpuStepper| {
         let x = &s.state().particles.position;
         let other = if partner.is_some() { x[1].truncate() } else { Vec3::new(x[0].x, x[0].y, 0.0) };
@@ -195,8 +193,9 @@ fn simulate(world: &Arc<World>, partner: Option<f32>, impact: &Impact) -> Outcom
 }
 
 /// Runs `impact` and checks it (module comment): the angular impulse of each sphere is 2.5 times
-/// its tangential one (0.1 % at a wall, 1 % between spheres, below); the partner takes the opposite momentum (10⁻⁴); the tangential
-/// impulse stays within μ times the normal one (0.1 %); sliding within 2 % of rigid-body theory,
+/// its tangential one (0.1 % at a wall, 1 % between spheres, below); the partner takes the
+/// opposite momentum (10⁻⁴); the tangential impulse stays within μ times the normal one (0.1 %);
+/// sliding within 2 % of rigid-body theory,
 /// sticking with its tangential restitution e_t in `sticking` (below); each sphere's Δv_t and
 /// R Δω within 2 % of the independent integration's, or of rigid-body theory's where that is
 /// larger (where the impulse is a small remainder of a tangential oscillation, near normal

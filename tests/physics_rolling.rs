@@ -104,20 +104,25 @@ fn at_rest_below_the_rolling_friction_angle() {
     }
 }
 
+/// With either law, the acceleration down a slope of `alpha` degrees is `expected` within 1 %.
+fn accelerates_as(alpha: f64, expected: f64, regime: &str) {
+    for law in LAWS {
+        let (accel, _) = slope(law, alpha);
+        println!(
+            "{law:?}, α = {alpha}°: {regime} a = {accel:.5} m/s², theory {expected:.5} ({:+.3} %)",
+            (accel / expected - 1.0) * 100.0
+        );
+        assert!(rel(accel, expected) < 0.01, "{law:?} at {alpha}°");
+    }
+}
+
 #[test]
 fn rolls_without_slip_between_the_angles() {
     for alpha in [10.0f64, 20.0, 35.0] {
         let a = alpha.to_radians();
         assert!(a.tan() <= 3.5 * FRICTION - 2.5 * ROLLING);
         let expected = 5.0 / 7.0 * G * (a.sin() - ROLLING * a.cos());
-        for law in LAWS {
-            let (accel, _) = slope(law, alpha);
-            println!(
-                "{law:?}, α = {alpha}°: rolling a = {accel:.5} m/s², theory {expected:.5} ({:+.3} %)",
-                (accel / expected - 1.0) * 100.0
-            );
-            assert!(rel(accel, expected) < 0.01, "{law:?} at {alpha}°");
-        }
+        accelerates_as(alpha, expected, "rolling");
     }
 }
 
@@ -127,14 +132,7 @@ fn slides_beyond_the_slip_angle() {
         let a = alpha.to_radians();
         assert!(a.tan() > 3.5 * FRICTION - 2.5 * ROLLING);
         let expected = G * (a.sin() - FRICTION * a.cos());
-        for law in LAWS {
-            let (accel, _) = slope(law, alpha);
-            println!(
-                "{law:?}, α = {alpha}°: sliding a = {accel:.5} m/s², theory {expected:.5} ({:+.3} %)",
-                (accel / expected - 1.0) * 100.0
-            );
-            assert!(rel(accel, expected) < 0.01, "{law:?} at {alpha}°");
-        }
+        accelerates_as(alpha, expected, "sliding");
     }
 }
 
