@@ -170,15 +170,22 @@ fn holds_wall_bridge(wall_row: u32, history: u32) -> bool {
     return history != EMPTY_SLOT && wall_contacts_old[wall_row + history].bridge_volume > 0.0;
 }
 
-fn wall_contact_radius(prim: WallPrimitive, feature: u32, radius: f32) -> f32 {
+// Mirrors `cpu::contacts::wall_contact_radius`: R* = r sqrt(R_c / (R_c ± r cos φ)).
+fn wall_contact_radius(prim: WallPrimitive, feature: u32, radius: f32, offset: vec3<f32>) -> f32 {
     if prim.kind != PRIMITIVE_CYLINDER || feature == FEATURE_DISC {
         return radius;
     }
     let cylinder = prim.c.x;
-    if feature == FEATURE_INNER_FACE || feature == FEATURE_INNER_EDGE {
-        return radius * sqrt(cylinder / (cylinder - radius));
+    var radial_share = 1.0;
+    if feature == FEATURE_EDGE || feature == FEATURE_INNER_EDGE {
+        let axis = normalize(prim.b - prim.a);
+        radial_share = length(offset - axis * dot(offset, axis)) / length(offset);
     }
-    return radius * sqrt(cylinder / (cylinder + radius));
+    var curvature = radial_share;
+    if feature == FEATURE_INNER_FACE || feature == FEATURE_INNER_EDGE {
+        curvature = -radial_share;
+    }
+    return radius * sqrt(cylinder / (cylinder + curvature * radius));
 }
 
 struct WallCandidate {
@@ -637,7 +644,7 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         let gap = distance - radius;
         let surface = wall_velocity(prim, cand.point);
         let contact_velocity = v + cross(omega * radius, normal) - surface;
-        let r_eff = wall_contact_radius(prim, cand.feature, radius);
+        let r_eff = wall_contact_radius(prim, cand.feature, radius, cand.offset);
         var bridge_volume = history.bridge_volume;
         if forms[a] {
             bridge_volume = bridge_share(radius, 0.0) * liquid_scale;

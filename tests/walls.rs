@@ -4,9 +4,10 @@
 //! sphere sliding across a shallow concave fold keeps its energy, a sphere on two close bars
 //! touches both in full, two rolls joined end to end act as one, a belt brings a resting particle
 //! to belt speed, a rotating drum carries a particle at its surface speed, a roll turning at some
-//! rpm spins a sphere on it up to rolling, and impacts on rolls and on drums from both sides, and
-//! on their rims, follow Hertz with the curved surface's contact radius on the sphere's side, and on
-//! a roll's end disc with the sphere's; a sphere grazing a drum over its end keeps its energy.
+//! rpm spins a sphere on it up to rolling, and impacts on rolls and on drums from both sides follow
+//! Hertz with the curved surface's contact radius on the sphere's side, on their rims with the
+//! rim's, and on a roll's end disc with the sphere's; spheres grazing a drum over its end and a roll over its
+//! rim keep their energy.
 
 mod support;
 
@@ -557,34 +558,31 @@ fn head_on_impact_at_a_cylinder_end(contact: &str, point: glam::DVec3, normal: g
     assert_gpu_follows_cpu(&world, p, s.state().step as usize, &format!("{contact} cylinder at {point}"), v0 as f32);
 }
 
-/// The rim, head-on along its normal at 45° to the axis: an edge of the cylinder with its curved
-/// surface's contact radius R* = r sqrt(R_c / (R_c + r)). Without rim contacts the sphere passed
-/// into the roll unopposed (it used to reach half its radius in overlap once its centre crossed
-/// the end plane, and the run stopped).
+/// The rim, head-on along its normal at 45° to the axis: an edge of the cylinder whose contact
+/// radius is R* = r sqrt(R_c / (R_c + r cos 45°)), the end's circle seen along the normal
+/// (`cpu::contacts::wall_contact_radius`). Without rim contacts the sphere passed into the roll
+/// unopposed (it used to reach half its radius in overlap once its centre crossed the end plane,
+/// and the run stopped).
 #[test]
 fn an_impact_on_the_rim_of_a_roll_follows_hertz() {
     let (r, roll) = (RADIUS as f64, 2.0 * RADIUS as f64);
     let normal = glam::DVec3::new(0.0, 1.0, 1.0).normalize();
-    head_on_impact_at_a_cylinder_end(
-        "outside",
-        glam::DVec3::new(0.0, 0.05, roll),
-        normal,
-        r * (roll / (roll + r)).sqrt(),
-    );
+    let r_eff = r * (roll / (roll + r * normal.z)).sqrt();
+    head_on_impact_at_a_cylinder_end("outside", glam::DVec3::new(0.0, 0.05, roll), normal, r_eff);
 }
 
 /// A drum's rim, head-on at 45° to the axis from outside its radius and from within it: the edge
-/// takes the contact radius of the curved surface on the sphere's side, convex outside,
-/// r sqrt(R_c / (R_c + r)), concave within, r sqrt(R_c / (R_c - r)). Before the drum's shell was
-/// two-sided, its rim took the concave radius from both sides (from outside: δ_max 10.4 % short).
+/// is convex along the end's circle from outside, R* = r sqrt(R_c / (R_c + r cos 45°)), and
+/// concave from within, r sqrt(R_c / (R_c - r cos 45°)). Before the drum's shell was two-sided,
+/// its rim took the concave radius from both sides (from outside: δ_max 10.4 % short).
 #[test]
 fn impacts_on_the_rim_of_a_drum_from_both_sides_follow_hertz() {
     let (r, roll) = (RADIUS as f64, 2.0 * RADIUS as f64);
     let rim = glam::DVec3::new(0.0, 0.05, roll);
     let outward = glam::DVec3::new(0.0, 1.0, 1.0).normalize();
-    head_on_impact_at_a_cylinder_end("inside", rim, outward, r * (roll / (roll + r)).sqrt());
+    head_on_impact_at_a_cylinder_end("inside", rim, outward, r * (roll / (roll + r * outward.z)).sqrt());
     let inward = glam::DVec3::new(0.0, 1.0, -1.0).normalize();
-    head_on_impact_at_a_cylinder_end("inside", rim, inward, r * (roll / (roll - r)).sqrt());
+    head_on_impact_at_a_cylinder_end("inside", rim, inward, r * (roll / (roll + r * inward.z)).sqrt());
 }
 
 /// The end disc, head-on along the axis halfway out from it: a roll is solid, and its end is flat
@@ -596,54 +594,67 @@ fn an_impact_on_the_end_disc_of_a_roll_follows_hertz() {
     head_on_impact_at_a_cylinder_end("outside", glam::DVec3::new(0.5 * roll, 0.05, 0.0), glam::DVec3::Y, r);
 }
 
-/// A frictionless elastic Hertz sphere grazing the outside of a drum (R_c = 2 r) at 0.5 m/s along
-/// its axis and 0.02 m/s towards it, its contact passing from the curved surface to the rim as its
-/// centre crosses the end: the shell is one surface, so the contact holds one potential across
-/// the edge and the sphere leaves with the kinetic energy it came with, within 1 % of that of its
-/// approach, ½ m v_n². Before the drum's shell was two-sided the sphere met nothing outside it
-/// until its centre passed the end, then the rim with all the overlap it had reached: it left with
-/// 2.97 times the approach's energy more than it came with. On the GPU the sphere leaves with the
-/// CPU's velocity.
-#[test]
-fn a_sphere_grazing_a_drum_over_its_end_keeps_its_energy() {
-    let (r, drum, end) = (RADIUS as f64, 2.0 * RADIUS as f64, 0.05f64);
-    let walls = json!([{"name": "drum", "material": "w", "shape": {"type": "cylinder", "axis_start": [0, -end, 0],
-        "axis_end": [0, end, 0], "radius": drum, "contact": "inside"}}]);
+/// A frictionless elastic Hertz sphere grazing a cylinder of radius R_c = 2 r about y from
+/// y = -end to y = end (`contact` as in the case file) from `start` at `velocity`, 0.5 m/s along
+/// the surface and 0.02 m/s into it: its contact passes over the cylinder's end through `features`,
+/// and it leaves with the kinetic energy it came with, within 1 % of that of its approach,
+/// ½ m v_n². On the GPU the sphere leaves with the CPU's velocity.
+fn graze_over_an_end(contact: &str, start: Vec3, velocity: Vec3, features: [u32; 2]) {
+    let (drum, end) = (2.0 * RADIUS as f64, 0.05f64);
+    let walls = json!([{"name": "cylinder", "material": "w", "shape": {"type": "cylinder", "axis_start": [0, -end, 0],
+        "axis_end": [0, end, 0], "radius": drum, "contact": contact}}]);
     let world = world(&base_case(hertz_material(1e8, 1.0, 0.0, 0.0), [0.0; 3], walls, 0.005));
-    let (along, towards) = (0.5f32, 0.02f32);
-    // First touch 0.25 mm short of the end; the contact lasts about 1 ms, 0.5 mm of travel.
-    let start = Vec3::new(0.0, (end - 2.5e-4) as f32, (drum + r) as f32);
-    let p = sphere(start, RADIUS, Vec3::new(0.0, along, -towards));
+    let p = sphere(start, RADIUS, velocity);
     let mut s = stepper(&world, &[p], 1);
     let mass = s.state().particles.velocity[0].w as f64;
     let kinetic = |v: Vec3| 0.5 * mass * v.as_dvec3().length_squared();
     let before = kinetic(p.velocity);
-    let (mut features, mut steps) = (Vec::new(), 0usize);
+    let (mut seen, mut steps) = (Vec::new(), 0usize);
     loop {
         step(&mut s, 1);
         steps += 1;
         let slot = s.state().particles.wall_contacts[0];
-        if slot.primitive != u32::MAX && features.last() != Some(&slot.feature) {
-            features.push(slot.feature);
+        if slot.primitive != u32::MAX && seen.last() != Some(&slot.feature) {
+            seen.push(slot.feature);
         }
-        if slot.primitive == u32::MAX && !features.is_empty() {
+        if slot.primitive == u32::MAX && !seen.is_empty() {
             break;
         }
         assert!(steps < 100_000, "the sphere is still touching after {steps} steps");
     }
     let v = s.state().particles.velocity[0].truncate();
-    let approach = 0.5 * mass * (towards as f64).powi(2);
+    let approach = 0.5 * mass * 0.02f64.powi(2);
     let change = kinetic(v) - before;
     println!(
-        "features {features:?} over {steps} steps; kinetic energy {before:.6e} J -> {:.6e} J, change {:.3e} of ½ m v_n²; v {v} m/s",
+        "{contact}: features {seen:?} over {steps} steps; kinetic energy {before:.6e} J -> {:.6e} J, change {:.3e} of ½ m v_n²; v {v} m/s",
         kinetic(v),
         change / approach
     );
-    use granflow::layout::{FEATURE_EDGE, FEATURE_FACE};
-    assert_eq!(features, [FEATURE_FACE, FEATURE_EDGE], "the outside surface, then the rim");
+    assert_eq!(seen, features, "the features the contact passes through");
     assert!(change.abs() < 0.01 * approach, "kinetic energy changed by {change:.3e} J, ½ m v_n² = {approach:.3e} J");
     assert!(s.state().particles.angular_velocity[0].truncate().length() == 0.0, "frictionless: no spin");
-    assert_gpu_follows_cpu(&world, p, steps, "grazing", along);
+    assert_gpu_follows_cpu(&world, p, steps, contact, velocity.length());
+}
+
+/// Grazing a drum's outside along its axis, from the curved surface onto the rim as the centre
+/// crosses the end, first touch 0.25 mm short of it (the contact lasts about 1 ms, 0.5 mm of
+/// travel). Before the drum's shell was two-sided the sphere met nothing outside it until its
+/// centre passed the end, then the rim with all the overlap it had reached: it left with 2.97
+/// times the approach's energy more than it came with.
+#[test]
+fn a_sphere_grazing_a_drum_over_its_end_keeps_its_energy() {
+    use granflow::layout::{FEATURE_EDGE, FEATURE_FACE};
+    let start = Vec3::new(0.0, 0.05 - 2.5e-4, 3.0 * RADIUS);
+    graze_over_an_end("inside", start, Vec3::new(0.0, 0.5, -0.02), [FEATURE_FACE, FEATURE_EDGE]);
+}
+
+/// Grazing a roll's end disc outwards, from the disc onto the rim as the centre's distance from
+/// the axis passes R_c, first touch 0.25 mm short of it.
+#[test]
+fn a_sphere_grazing_a_roll_over_the_rim_of_its_end_keeps_its_energy() {
+    use granflow::layout::{FEATURE_DISC, FEATURE_EDGE};
+    let start = Vec3::new(2.0 * RADIUS - 2.5e-4, 0.05 + RADIUS, 0.0);
+    graze_over_an_end("outside", start, Vec3::new(0.5, -0.02, 0.0), [FEATURE_DISC, FEATURE_EDGE]);
 }
 
 #[test]

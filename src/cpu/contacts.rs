@@ -287,18 +287,30 @@ impl WallCandidate {
 /// Candidates one particle keeps before de-duplication (the nearest ones).
 pub const MAX_WALL_CANDIDATES: usize = 16;
 
-/// Effective radius of a wall contact on `feature` of `prim`: the sphere's, or for a cylinder's
-/// curved surface (and its rim) the equivalent radius of the elliptical Hertz contact, the
-/// geometric mean of the relative radii of curvature across the axis, r R_c / (R_c ± r) (from
-/// outside the radius: +; from within a drum's: -, the concave surface conforms), and along it,
-/// r: R* = r sqrt(R_c / (R_c ± r)) (Johnson 1985, section 4.2). A roll's end disc is flat.
-pub(crate) fn wall_contact_radius(prim: &WallPrimitive, feature: u32, radius: f32) -> f32 {
+/// Effective radius of a wall contact on `feature` of `prim`, `offset` from the sphere's centre to
+/// the contact point: the sphere's, or for a cylinder's curved surface and rims the equivalent
+/// radius of the elliptical Hertz contact, the geometric mean of the two relative radii of
+/// curvature (Johnson 1985, section 4.2). On the curved surface: across the axis r R_c / (R_c ± r)
+/// (from outside the radius +, from within a drum's -, the concave surface conforms), along it r.
+/// On a rim, an edge: along the end's circle 1 / (1/r ± cos φ / R_c), the circle's curvature seen
+/// along the contact normal at φ to the radial direction (Meusnier's theorem), and across the
+/// edge r. So R* = r sqrt(R_c / (R_c ± r cos φ)), the curved surface's where the normal is radial
+/// (φ = 0) and the flat end disc's, r, where it is axial: continuous from the disc over the rim
+/// onto the surface, and from one side of a drum's rim to the other.
+pub(crate) fn wall_contact_radius(prim: &WallPrimitive, feature: u32, radius: f32, offset: Vec3A) -> f32 {
     if prim.kind != PRIMITIVE_CYLINDER || feature == FEATURE_DISC {
         return radius;
     }
     let cylinder = prim.c[0];
+    let radial_share = if feature == FEATURE_EDGE || feature == FEATURE_INNER_EDGE {
+        let axis = (Vec3A::from(prim.b) - Vec3A::from(prim.a)).normalize();
+        (offset - axis * offset.dot(axis)).length() / offset.length()
+    } else {
+        1.0
+    };
     let concave = feature == FEATURE_INNER_FACE || feature == FEATURE_INNER_EDGE;
-    radius * (cylinder / if concave { cylinder - radius } else { cylinder + radius }).sqrt()
+    let curvature = if concave { -radial_share } else { radial_share };
+    radius * (cylinder / (cylinder + curvature * radius)).sqrt()
 }
 
 /// Particles ahead whose particle-contact row is prefetched; when the row lengths are unknown, 8
@@ -663,7 +675,7 @@ fn resolve_wall_contacts(
         let gap = distance - radius;
         let surface = wall_velocity(prim, cand.point);
         let contact_velocity = v + (omega * radius).cross(normal) - surface;
-        let r_eff = wall_contact_radius(prim, cand.feature, radius);
+        let r_eff = wall_contact_radius(prim, cand.feature, radius, cand.offset);
         let bridge_volume = if forms[a] {
             bridge_share(radius, 0.0) * liquid_scale
         } else if w.bridge_from[a] != usize::MAX {

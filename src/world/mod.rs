@@ -217,6 +217,8 @@ fn check_dampers(
         });
         // Every primitive's contact, and besides a cylinder's convex surface a roll's flat end
         // disc or a drum's concave inside.
+        // A rim's R* lies between its curved surface's and r (`wall_contact_radius`), so the
+        // surfaces and discs bound it.
         let walls = primitives.iter().flat_map(|prim| {
             let features: &[u32] = match (prim.kind, prim.c[1] > 0.5) {
                 (PRIMITIVE_CYLINDER, false) => &[FEATURE_FACE, FEATURE_DISC],
@@ -227,8 +229,11 @@ fn check_dampers(
         });
         let walls = walls.map(|(prim, feature)| {
             let w = prim.material as usize;
-            // As a factor on r, which is exactly 1 for a plane or triangle.
-            let r_eff = r * (crate::cpu::contacts::wall_contact_radius(prim, feature, r as f32) / r as f32) as f64;
+            // As a factor on r, which is exactly 1 for a plane or triangle (the offset matters
+            // only on a rim).
+            let factor =
+                crate::cpu::contacts::wall_contact_radius(prim, feature, r as f32, glam::Vec3A::ZERO) / r as f32;
+            let r_eff = r * factor as f64;
             Partner {
                 pair: &contacts.wall[mine * n_wall + w],
                 name: &wall_material_names[w],
