@@ -18,10 +18,29 @@ use support::*;
 
 const RADIUS: f32 = 0.005;
 
+/// The normal laws the wall tests run with: linear, k_n = 10⁵ N/m, and Hertz, E = 10⁸ Pa, ν = 0.3
+/// (at 3 % of r a tangent stiffness of 9.5×10⁴ N/m, the linear one's scale).
+#[derive(Clone, Copy, Debug)]
+enum Law {
+    Linear,
+    Hertz,
+}
+
+const LAWS: [Law; 2] = [Law::Linear, Law::Hertz];
+
+impl Law {
+    fn material(self, restitution: f64, friction: f64, rolling: f64) -> serde_json::Value {
+        match self {
+            Law::Linear => linear_material(1e5, restitution, friction, rolling),
+            Law::Hertz => hertz_material(1e8, restitution, friction, rolling),
+        }
+    }
+}
+
 /// Force and torque on a sphere pressed 3 % of its radius into the floor (z = 0) at (x, y), moving
 /// at `velocity`, and the wall contacts it holds.
-fn pressed(walls: serde_json::Value, x: f32, y: f32, velocity: Vec3) -> (Vec3, Vec3, usize) {
-    let world = world(&base_case(linear_material(1e5, 0.5, 0.4, 0.05), [0.0; 3], walls, 0.02));
+fn pressed(law: Law, walls: serde_json::Value, x: f32, y: f32, velocity: Vec3) -> (Vec3, Vec3, usize) {
+    let world = world(&base_case(law.material(0.5, 0.4, 0.05), [0.0; 3], walls, 0.02));
     let p = sphere(Vec3::new(x, y, 0.97 * RADIUS), RADIUS, velocity);
     let mut s = stepper(&world, &[p], 1);
     step(&mut s, 3);
@@ -71,14 +90,16 @@ fn flat_mesh_equals_a_plane() {
 }
 
 /// A sphere pressed into `walls` at (x, y) with `velocity` gets the force and torque of the same
-/// sphere on a plane at z = 0, from one contact.
+/// sphere on a plane at z = 0, from one contact, with either law.
 fn assert_acts_as_the_floor(walls: &serde_json::Value, x: f32, y: f32, velocity: Vec3) {
-    let (f_plane, t_plane, _) = pressed(floor_plane(), x, y, velocity);
-    let (f_mesh, t_mesh, n) = pressed(walls.clone(), x, y, velocity);
-    println!("({x}, {y}): plane {f_plane:?}, mesh {f_mesh:?} from {n} contact(s)");
-    assert_eq!(n, 1, "one contact at ({x}, {y})");
-    assert!((f_mesh - f_plane).length() <= 1e-5 * f_plane.length(), "force at ({x}, {y})");
-    assert!((t_mesh - t_plane).length() <= 1e-5 * t_plane.length().max(1e-12), "torque at ({x}, {y})");
+    for law in LAWS {
+        let (f_plane, t_plane, _) = pressed(law, floor_plane(), x, y, velocity);
+        let (f_mesh, t_mesh, n) = pressed(law, walls.clone(), x, y, velocity);
+        println!("{law:?} ({x}, {y}): plane {f_plane:?}, mesh {f_mesh:?} from {n} contact(s)");
+        assert_eq!(n, 1, "{law:?}: one contact at ({x}, {y})");
+        assert!((f_mesh - f_plane).length() <= 1e-5 * f_plane.length(), "{law:?}: force at ({x}, {y})");
+        assert!((t_mesh - t_plane).length() <= 1e-5 * t_plane.length().max(1e-12), "{law:?}: torque at ({x}, {y})");
+    }
 }
 
 fn mesh_wall(stl: std::path::PathBuf) -> serde_json::Value {
@@ -107,31 +128,33 @@ fn a_convex_ridge_or_apex_is_one_contact() {
 
 #[test]
 fn a_groove_holds_a_sphere_on_both_faces() {
-    // A 90° V groove along y (faces z = |x|, 4 × 4 × 2 triangles each), frictionless (with friction
-    // the faces' springs wedge the sphere and share its weight in proportions that depend on how it
-    // came to rest): at rest each face pushes along its normal with m g / (2 cos 45°) = m g / √2,
-    // and the two together carry the weight.
-    let mut groove = parallelogram_triangles([-0.03, -0.05, 0.03], [0.03, 0.0, -0.03], [0.0, 0.1, 0.0], 4);
-    groove.extend(parallelogram_triangles([0.0, -0.05, 0.0], [0.03, 0.0, 0.03], [0.0, 0.1, 0.0], 4));
-    let walls = mesh_wall(mesh_stl("groove", &groove));
-    let world = world(&base_case(linear_material(1e5, 0.5, 0.0, 0.0), [0.0, 0.0, -9.81], walls, 0.02));
-    let start = Vec3::new(0.0, 0.0013, RADIUS * std::f32::consts::SQRT_2);
-    let mut s = stepper(&world, &[sphere(start, RADIUS, Vec3::ZERO)], 1);
-    // The total averaged over the last 2,000 steps, as for the sphere resting on a mesh below.
-    let total = average_wall_force(&mut s, 18_000, 2_000);
-    let weight = s.state().particles.velocity[0].w as f64 * 9.81;
-    let p = &s.state().particles;
-    let faces: Vec<Vec3> =
-        p.wall_contacts.iter().filter(|c| c.primitive != u32::MAX).map(|c| Vec3::from(c.force)).collect();
-    println!("weight {weight:.6e} N, wall force {total:?}, contact forces {faces:?}");
-    assert_eq!(faces.len(), 2, "one contact on each face");
-    for f in &faces {
-        assert!(rel(f.length() as f64, weight / 2f64.sqrt()) < 1e-3, "contact force {f:?}");
-        // Along the face's normal, (∓1, 0, 1) / √2.
-        assert!((f.x.abs() - f.z).abs() < 1e-3 * f.length() && f.y.abs() < 1e-3 * f.length(), "{f:?}");
+    for law in LAWS {
+        // A 90° V groove along y (faces z = |x|, 4 × 4 × 2 triangles each), frictionless (with friction
+        // the faces' springs wedge the sphere and share its weight in proportions that depend on how it
+        // came to rest): at rest each face pushes along its normal with m g / (2 cos 45°) = m g / √2,
+        // and the two together carry the weight.
+        let mut groove = parallelogram_triangles([-0.03, -0.05, 0.03], [0.03, 0.0, -0.03], [0.0, 0.1, 0.0], 4);
+        groove.extend(parallelogram_triangles([0.0, -0.05, 0.0], [0.03, 0.0, 0.03], [0.0, 0.1, 0.0], 4));
+        let walls = mesh_wall(mesh_stl("groove", &groove));
+        let world = world(&base_case(law.material(0.5, 0.0, 0.0), [0.0, 0.0, -9.81], walls, 0.02));
+        let start = Vec3::new(0.0, 0.0013, RADIUS * std::f32::consts::SQRT_2);
+        let mut s = stepper(&world, &[sphere(start, RADIUS, Vec3::ZERO)], 1);
+        // The total averaged over the last 2,000 steps, as for the sphere resting on a mesh below.
+        let total = average_wall_force(&mut s, 18_000, 2_000);
+        let weight = s.state().particles.velocity[0].w as f64 * 9.81;
+        let p = &s.state().particles;
+        let faces: Vec<Vec3> =
+            p.wall_contacts.iter().filter(|c| c.primitive != u32::MAX).map(|c| Vec3::from(c.force)).collect();
+        println!("{law:?}: weight {weight:.6e} N, wall force {total:?}, contact forces {faces:?}");
+        assert_eq!(faces.len(), 2, "one contact on each face");
+        for f in &faces {
+            assert!(rel(f.length() as f64, weight / 2f64.sqrt()) < 1e-3, "contact force {f:?}");
+            // Along the face's normal, (∓1, 0, 1) / √2.
+            assert!((f.x.abs() - f.z).abs() < 1e-3 * f.length() && f.y.abs() < 1e-3 * f.length(), "{f:?}");
+        }
+        assert!(faces[0].x * faces[1].x < 0.0, "one contact on each side");
+        assert!(rel(-total.z, weight) < 1e-4 && total.x.abs() < 1e-4 * weight);
     }
-    assert!(faces[0].x * faces[1].x < 0.0, "one contact on each side");
-    assert!(rel(-total.z, weight) < 1e-4 && total.x.abs() < 1e-4 * weight);
 }
 
 /// The mesh of `concave_fold_triangles`, of frictionless, undamped linear contacts, and on the
@@ -349,123 +372,132 @@ fn average_wall_force(s: &mut granflow::cpu::CpuStepper, settle: usize, average:
 
 #[test]
 fn a_sphere_crossing_mesh_edges_moves_as_on_a_plane() {
-    // Thrown along the floor, a sphere slides, then rolls (μ 0.4, μ_r 0.05) over some 55 mm of a
-    // mesh of 1 cm triangles. Each time it crosses an edge the contact passes to the next triangle
-    // with its spring (the same wall) and is no new impact, so its path is the path on a plane.
-    let stl = flat_mesh_stl("crossing", -0.05, -0.05, 0.1, 0.0, 10);
-    let run = |walls: serde_json::Value| {
-        let world = world(&base_case(linear_material(1e5, 0.5, 0.4, 0.05), [0.0, 0.0, -9.81], walls, 0.02));
-        let start = sphere(Vec3::new(-0.04, -0.025, RADIUS), RADIUS, Vec3::new(0.4, 0.25, 0.0));
-        let mut s = stepper(&world, &[start], 1);
-        let mut totals = granflow::record::Totals::default();
-        let mut triangles = std::collections::BTreeSet::new();
-        for _ in 0..(0.15 / world.timing.dt) as usize {
-            s.step(&mut totals).expect("no blow-up");
-            triangles.extend(s.state().particles.wall_contacts.iter().map(|c| c.primitive).filter(|&p| p != u32::MAX));
-        }
-        let p = &s.state().particles;
-        (
-            p.position[0].truncate().as_dvec3() + p.position_residual[0].truncate().as_dvec3(),
-            p.velocity[0].truncate(),
-            p.angular_velocity[0].truncate(),
-            totals.impacts,
-            triangles,
-        )
-    };
-    let (x_plane, v_plane, w_plane, impacts_plane, _) = run(floor_plane());
-    let (x_mesh, v_mesh, w_mesh, impacts_mesh, triangles) = run(mesh_wall(stl));
-    println!("plane: x {x_plane:?}, v {v_plane:?}, ω {w_plane:?}, {impacts_plane} impact(s)");
-    println!(
-        "mesh:  x {x_mesh:?}, v {v_mesh:?}, ω {w_mesh:?}, {impacts_mesh} impact(s) over {} triangles",
-        triangles.len()
-    );
-    assert!(triangles.len() >= 10, "crossed {} triangles", triangles.len());
-    assert_eq!((impacts_plane, impacts_mesh), (1, 1), "the touch-down is the only impact");
-    // A spring lost at a crossing would cost the rolling resistance a step or more each time:
-    // about 1e-4 of the speed over these crossings, and 5e-5 r of the path. (The mesh's vertices,
-    // 1 cm from the centre, are moved to it with roundings of 1e-9 m that tilt its normal by
-    // 2e-7: 1.2e-5 r of the path, where the plane's normal is exact.)
-    assert!((x_mesh - x_plane).length() < 2e-5 * RADIUS as f64, "position");
-    assert!((v_mesh - v_plane).length() < 1e-5 * v_plane.length(), "velocity");
-    assert!((w_mesh - w_plane).length() < 1e-5 * w_plane.length(), "spin");
+    for law in LAWS {
+        // Thrown along the floor, a sphere slides, then rolls (μ 0.4, μ_r 0.05) over some 55 mm of a
+        // mesh of 1 cm triangles. Each time it crosses an edge the contact passes to the next triangle
+        // with its spring (the same wall) and is no new impact, so its path is the path on a plane.
+        let stl = flat_mesh_stl("crossing", -0.05, -0.05, 0.1, 0.0, 10);
+        let run = |walls: serde_json::Value| {
+            let world = world(&base_case(law.material(0.5, 0.4, 0.05), [0.0, 0.0, -9.81], walls, 0.02));
+            let start = sphere(Vec3::new(-0.04, -0.025, RADIUS), RADIUS, Vec3::new(0.4, 0.25, 0.0));
+            let mut s = stepper(&world, &[start], 1);
+            let mut totals = granflow::record::Totals::default();
+            let mut triangles = std::collections::BTreeSet::new();
+            for _ in 0..(0.15 / world.timing.dt) as usize {
+                s.step(&mut totals).expect("no blow-up");
+                triangles
+                    .extend(s.state().particles.wall_contacts.iter().map(|c| c.primitive).filter(|&p| p != u32::MAX));
+            }
+            let p = &s.state().particles;
+            (
+                p.position[0].truncate().as_dvec3() + p.position_residual[0].truncate().as_dvec3(),
+                p.velocity[0].truncate(),
+                p.angular_velocity[0].truncate(),
+                totals.impacts,
+                triangles,
+            )
+        };
+        let (x_plane, v_plane, w_plane, impacts_plane, _) = run(floor_plane());
+        let (x_mesh, v_mesh, w_mesh, impacts_mesh, triangles) = run(mesh_wall(stl));
+        println!("{law:?}: plane: x {x_plane:?}, v {v_plane:?}, ω {w_plane:?}, {impacts_plane} impact(s)");
+        println!(
+            "{law:?}: mesh:  x {x_mesh:?}, v {v_mesh:?}, ω {w_mesh:?}, {impacts_mesh} impact(s) over {} triangles",
+            triangles.len()
+        );
+        assert!(triangles.len() >= 10, "crossed {} triangles", triangles.len());
+        assert_eq!((impacts_plane, impacts_mesh), (1, 1), "the touch-down is the only impact");
+        // A spring lost at a crossing would cost the rolling resistance a step or more each time:
+        // about 1e-4 of the speed over these crossings, and 5e-5 r of the path. (The mesh's vertices,
+        // 1 cm from the centre, are moved to it with roundings of 1e-9 m that tilt its normal by
+        // 2e-7: 1.2e-5 r of the path, where the plane's normal is exact.)
+        assert!((x_mesh - x_plane).length() < 2e-5 * RADIUS as f64, "position");
+        assert!((v_mesh - v_plane).length() < 1e-5 * v_plane.length(), "velocity");
+        assert!((w_mesh - w_plane).length() < 1e-5 * w_plane.length(), "spin");
+    }
 }
 
 #[test]
 fn resting_sphere_on_a_mesh_carries_its_weight() {
-    let stl = flat_mesh_stl("resting-mesh", -0.05, -0.05, 0.1, 0.0, 10);
-    let walls = json!([{"name": "mesh", "material": "w", "shape": {"type": "stl", "file": stl}}]);
-    let world = world(&base_case(linear_material(1e5, 0.5, 0.4, 0.05), [0.0, 0.0, -9.81], walls, 0.02));
-    // On a vertex shared by six triangles. At rest its overlap still moves by a unit in the last
-    // place of the radius (4.7e-10 m, 0.4 % of m g / k_n) around the static one, so the force on
-    // the mesh cycles by as much about the weight: its average over 2,000 steps carries the weight.
-    let mut s = stepper(&world, &[sphere(Vec3::new(0.0, 0.0, RADIUS), RADIUS, Vec3::ZERO)], 1);
-    let force = average_wall_force(&mut s, 18_000, 2_000);
-    let weight = s.state().particles.velocity[0].w as f64 * 9.81;
-    println!("wall force {force:?} (average of 2,000 steps), weight {weight}");
-    assert!(rel(-force.z, weight) < 1e-4 && force.x.abs().max(force.y.abs()) < 1e-6 * weight);
+    for law in LAWS {
+        let stl = flat_mesh_stl("resting-mesh", -0.05, -0.05, 0.1, 0.0, 10);
+        let walls = json!([{"name": "mesh", "material": "w", "shape": {"type": "stl", "file": stl}}]);
+        let world = world(&base_case(law.material(0.5, 0.4, 0.05), [0.0, 0.0, -9.81], walls, 0.02));
+        // On a vertex shared by six triangles. At rest its overlap still moves by a unit in the last
+        // place of the radius (4.7e-10 m, 0.4 % of m g / k_n) around the static one, so the force on
+        // the mesh cycles by as much about the weight: its average over 2,000 steps carries the weight.
+        let mut s = stepper(&world, &[sphere(Vec3::new(0.0, 0.0, RADIUS), RADIUS, Vec3::ZERO)], 1);
+        let force = average_wall_force(&mut s, 18_000, 2_000);
+        let weight = s.state().particles.velocity[0].w as f64 * 9.81;
+        println!("{law:?}: wall force {force:?} (average of 2,000 steps), weight {weight}");
+        assert!(rel(-force.z, weight) < 1e-4 && force.x.abs().max(force.y.abs()) < 1e-6 * weight);
+    }
 }
 
 #[test]
 fn belt_brings_a_resting_particle_to_belt_speed() {
-    let belt_speed = 0.5f32;
-    let walls = json!([{"name": "belt", "material": "w", "shape": {"type": "plane", "point": [0.1, 0, 0], "normal": [0, 0, 1],
+    for law in LAWS {
+        let belt_speed = 0.5f32;
+        let walls = json!([{"name": "belt", "material": "w", "shape": {"type": "plane", "point": [0.1, 0, 0], "normal": [0, 0, 1],
         "size": [0.4, 0.1], "length_direction": [1, 0, 0], "surface_velocity": [belt_speed, 0, 0]}}]);
-    // Friction first spins the sphere up (it rolls at 2/7 of the belt speed), then rolling
-    // resistance brings it to the belt speed at 5/7 μ_r g: about 0.17 s with μ_r = 0.3.
-    let world = world(&base_case(linear_material(1e5, 0.5, 0.4, 0.3), [0.0, 0.0, -9.81], walls, 0.02));
-    let mut s = stepper(&world, &[sphere(Vec3::new(-0.04, 0.0, RADIUS), RADIUS, Vec3::ZERO)], 1);
-    step(&mut s, (0.4 / world.timing.dt) as usize);
-    let p = &s.state().particles;
-    let (v, w) = (p.velocity[0].truncate(), p.angular_velocity[0].truncate());
-    println!("particle velocity {v:?}, spin {w:?}");
-    assert!(rel(v.x as f64, belt_speed as f64) < 0.005, "v_x = {}", v.x);
-    // Carried, not rolling: the contact point moves with the belt.
-    assert!((w * RADIUS).length() < 0.005 * belt_speed);
+        // Friction first spins the sphere up (it rolls at 2/7 of the belt speed), then rolling
+        // resistance brings it to the belt speed at 5/7 μ_r g: about 0.17 s with μ_r = 0.3.
+        let world = world(&base_case(law.material(0.5, 0.4, 0.3), [0.0, 0.0, -9.81], walls, 0.02));
+        let mut s = stepper(&world, &[sphere(Vec3::new(-0.04, 0.0, RADIUS), RADIUS, Vec3::ZERO)], 1);
+        step(&mut s, (0.4 / world.timing.dt) as usize);
+        let p = &s.state().particles;
+        let (v, w) = (p.velocity[0].truncate(), p.angular_velocity[0].truncate());
+        println!("{law:?}: particle velocity {v:?}, spin {w:?}");
+        assert!(rel(v.x as f64, belt_speed as f64) < 0.005, "v_x = {}", v.x);
+        // Carried, not rolling: the contact point moves with the belt.
+        assert!((w * RADIUS).length() < 0.005 * belt_speed);
+    }
 }
 
 #[test]
 fn drum_carries_a_particle_at_its_surface_speed() {
-    // A drum of radius 50 mm about y turning at 0.2 m/s surface speed: the sphere is lifted until
-    // it rolls on the spot at the angle where the rolling torque holds it,
-    // tan θ = μ_r R_r / r with R_r = r sqrt(R_c / (R_c - r)) for the concave surface (physics.md,
-    // section 7).
-    let (drum, surface_speed, rolling) = (0.05f64, 0.2f64, 0.1f64);
-    let walls = json!([{"name": "drum", "material": "w", "shape": {"type": "cylinder", "axis_start": [0, -0.05, 0],
+    for law in LAWS {
+        // A drum of radius 50 mm about y turning at 0.2 m/s surface speed: the sphere is lifted until
+        // it rolls on the spot at the angle where the rolling torque holds it,
+        // tan θ = μ_r R_r / r with R_r = r sqrt(R_c / (R_c - r)) for the concave surface (physics.md,
+        // section 7).
+        let (drum, surface_speed, rolling) = (0.05f64, 0.2f64, 0.1f64);
+        let walls = json!([{"name": "drum", "material": "w", "shape": {"type": "cylinder", "axis_start": [0, -0.05, 0],
         "axis_end": [0, 0.05, 0], "radius": drum, "surface_speed": surface_speed, "contact": "inside"}}]);
-    let world = world(&base_case(linear_material(1e5, 0.5, 0.6, rolling), [0.0, 0.0, -9.81], walls, 0.02));
-    let r = RADIUS as f64;
-    let expected = (rolling * (drum / (drum - r)).sqrt()).atan();
-    // Start at the equilibrium angle, spinning so its surface moves with the drum's
-    // (ω_p r = ω_d R_c); the contact springs build up within microseconds and it must stay there.
-    let (sin, cos) = (expected.sin() as f32, expected.cos() as f32);
-    // The drum turns about +y, so its lowest point moves towards -x and lifts the sphere there.
-    let start = Vec3::new(-sin, 0.0, -cos) * (drum as f32 - RADIUS);
-    let mut s = stepper(&world, &[sphere(start, RADIUS, Vec3::ZERO)], 1);
-    s.state_mut().particles.angular_velocity[0] = Vec3::new(0.0, (surface_speed / r) as f32, 0.0).extend(0.0);
-    let mut worst = 0.0f64;
-    for _ in 0..(0.5 / world.timing.dt) as usize {
-        step(&mut s, 1);
-        let x = s.state().particles.position[0];
-        worst = worst.max(rel((-x.x as f64).atan2(-x.z as f64), expected));
+        let world = world(&base_case(law.material(0.5, 0.6, rolling), [0.0, 0.0, -9.81], walls, 0.02));
+        let r = RADIUS as f64;
+        let expected = (rolling * (drum / (drum - r)).sqrt()).atan();
+        // Start at the equilibrium angle, spinning so its surface moves with the drum's
+        // (ω_p r = ω_d R_c); the contact springs build up within microseconds and it must stay there.
+        let (sin, cos) = (expected.sin() as f32, expected.cos() as f32);
+        // The drum turns about +y, so its lowest point moves towards -x and lifts the sphere there.
+        let start = Vec3::new(-sin, 0.0, -cos) * (drum as f32 - RADIUS);
+        let mut s = stepper(&world, &[sphere(start, RADIUS, Vec3::ZERO)], 1);
+        s.state_mut().particles.angular_velocity[0] = Vec3::new(0.0, (surface_speed / r) as f32, 0.0).extend(0.0);
+        let mut worst = 0.0f64;
+        for _ in 0..(0.5 / world.timing.dt) as usize {
+            step(&mut s, 1);
+            let x = s.state().particles.position[0];
+            worst = worst.max(rel((-x.x as f64).atan2(-x.z as f64), expected));
+        }
+        let p = &s.state().particles;
+        let (x, v, w) = (p.position[0].truncate(), p.velocity[0].truncate(), p.angular_velocity[0].truncate());
+        let theta = (-x.x as f64).atan2(-x.z as f64);
+        // Surface velocity of the particle at the contact point against the drum's there.
+        let normal = Vec3::new(x.x, 0.0, x.z).normalize();
+        let drum_omega = Vec3::new(0.0, (surface_speed / drum) as f32, 0.0);
+        let contact = x + normal * RADIUS;
+        let slip = (v + w.cross(normal * RADIUS)) - drum_omega.cross(contact - Vec3::new(0.0, contact.y, 0.0));
+        println!(
+            "{law:?}: θ = {:.4}° (theory {:.4}°), centre speed {:.2e}, slip {:.2e} m/s",
+            theta.to_degrees(),
+            expected.to_degrees(),
+            v.length(),
+            slip.length()
+        );
+        println!("{law:?}: largest deviation from the equilibrium angle over 0.5 s: {:.3} %", worst * 100.0);
+        assert!(worst < 0.01 && rel(theta, expected) < 0.01);
+        assert!((slip.length() as f64) < 0.01 * surface_speed);
     }
-    let p = &s.state().particles;
-    let (x, v, w) = (p.position[0].truncate(), p.velocity[0].truncate(), p.angular_velocity[0].truncate());
-    let theta = (-x.x as f64).atan2(-x.z as f64);
-    // Surface velocity of the particle at the contact point against the drum's there.
-    let normal = Vec3::new(x.x, 0.0, x.z).normalize();
-    let drum_omega = Vec3::new(0.0, (surface_speed / drum) as f32, 0.0);
-    let contact = x + normal * RADIUS;
-    let slip = (v + w.cross(normal * RADIUS)) - drum_omega.cross(contact - Vec3::new(0.0, contact.y, 0.0));
-    println!(
-        "θ = {:.4}° (theory {:.4}°), centre speed {:.2e}, slip {:.2e} m/s",
-        theta.to_degrees(),
-        expected.to_degrees(),
-        v.length(),
-        slip.length()
-    );
-    println!("largest deviation from the equilibrium angle over 0.5 s: {:.3} %", worst * 100.0);
-    assert!(worst < 0.01 && rel(theta, expected) < 0.01);
-    assert!((slip.length() as f64) < 0.01 * surface_speed);
 }
 
 #[test]
@@ -659,84 +691,90 @@ fn a_sphere_grazing_a_roll_over_the_rim_of_its_end_keeps_its_energy() {
 
 #[test]
 fn two_rolls_joined_end_to_end_act_as_one() {
-    // Two coaxial rolls of R = 2 r meeting at y = 0 against one roll spanning both: a sphere
-    // pressed 3 % of r into the top at and near the joint touches the one roll's curved surface,
-    // and the joined rolls' surface of one and the rim of the other (within 0.24 r of the joint).
-    // The rim's overlap is the part their solids share, taken back (physics.md, section 7), so
-    // the force is the one roll's. Summed, the rim's contact added up to its whole force (at the
-    // joint, twice the force).
-    let roll = 2.0 * RADIUS as f64;
-    let cylinder = |name: &str, from: f64, to: f64| {
-        json!({"name": name, "material": "w", "shape": {"type": "cylinder", "axis_start": [0, from, 0],
+    for law in LAWS {
+        // Two coaxial rolls of R = 2 r meeting at y = 0 against one roll spanning both: a sphere
+        // pressed 3 % of r into the top at and near the joint touches the one roll's curved surface,
+        // and the joined rolls' surface of one and the rim of the other (within 0.24 r of the joint).
+        // The rim's overlap is the part their solids share, taken back (physics.md, section 7), so
+        // the force is the one roll's. Summed, the rim's contact added up to its whole force (at the
+        // joint, twice the force).
+        let roll = 2.0 * RADIUS as f64;
+        let cylinder = |name: &str, from: f64, to: f64| {
+            json!({"name": name, "material": "w", "shape": {"type": "cylinder", "axis_start": [0, from, 0],
             "axis_end": [0, to, 0], "radius": roll, "contact": "outside"}})
-    };
-    let one = json!([cylinder("roll", -0.05, 0.05)]);
-    let joined = json!([cylinder("left", -0.05, 0.0), cylinder("right", 0.0, 0.05)]);
-    let force = |walls: &serde_json::Value, y: f32| {
-        let world = world(&base_case(linear_material(1e5, 0.5, 0.4, 0.05), [0.0; 3], walls.clone(), 0.02));
-        let p = sphere(Vec3::new(0.0, y, roll as f32 + 0.97 * RADIUS), RADIUS, Vec3::new(0.1, 0.05, -0.1));
-        let mut s = stepper(&world, &[p], 1);
-        step(&mut s, 3);
-        s.state().particles.force[0].truncate()
-    };
-    for y in [0.0, 0.1, -0.1, 0.2, 0.5].map(|f| f * RADIUS) {
-        let (f_one, f_joined) = (force(&one, y), force(&joined, y));
-        println!("y = {y:+.5} m: one roll {f_one}, joined {f_joined} N");
-        assert!((f_joined - f_one).length() <= 1e-4 * f_one.length(), "at y = {y}: {f_joined} N against {f_one} N");
+        };
+        let one = json!([cylinder("roll", -0.05, 0.05)]);
+        let joined = json!([cylinder("left", -0.05, 0.0), cylinder("right", 0.0, 0.05)]);
+        let force = |walls: &serde_json::Value, y: f32| {
+            let world = world(&base_case(law.material(0.5, 0.4, 0.05), [0.0; 3], walls.clone(), 0.02));
+            let p = sphere(Vec3::new(0.0, y, roll as f32 + 0.97 * RADIUS), RADIUS, Vec3::new(0.1, 0.05, -0.1));
+            let mut s = stepper(&world, &[p], 1);
+            step(&mut s, 3);
+            s.state().particles.force[0].truncate()
+        };
+        for y in [0.0, 0.1, -0.1, 0.2, 0.5].map(|f| f * RADIUS) {
+            let (f_one, f_joined) = (force(&one, y), force(&joined, y));
+            println!("{law:?}: y = {y:+.5} m: one roll {f_one}, joined {f_joined} N");
+            assert!((f_joined - f_one).length() <= 1e-4 * f_one.length(), "at y = {y}: {f_joined} N against {f_one} N");
+        }
     }
 }
 
 #[test]
 fn a_sphere_on_two_close_bars_touches_both_in_full() {
-    // Two parallel bars (rolls of R = 0.1 r along y, axes 0.21 r apart, a grizzly's or an idler
-    // set's scale against a large lump) and a sphere pressed 2 % of r into both: the two contacts'
-    // normals are 11° apart, so their tangent half-spaces share a wedge within the sphere, but it
-    // lies in the gap between the bars, in neither solid: the force is the sum of the two bars'
-    // alone within 10⁻⁵. Taking the wedge back regardless (as a first version of the rule did)
-    // cut the support by 39 %.
-    let r = RADIUS as f64;
-    let (bar, half_gap) = (0.1 * r, 0.105 * r);
-    let cylinder = |name: &str, x: f64| {
-        json!({"name": name, "material": "w", "shape": {"type": "cylinder", "axis_start": [x, -0.05, 0],
+    for law in LAWS {
+        // Two parallel bars (rolls of R = 0.1 r along y, axes 0.21 r apart, a grizzly's or an idler
+        // set's scale against a large lump) and a sphere pressed 2 % of r into both: the two contacts'
+        // normals are 11° apart, so their tangent half-spaces share a wedge within the sphere, but it
+        // lies in the gap between the bars, in neither solid: the force is the sum of the two bars'
+        // alone within 10⁻⁵. Taking the wedge back regardless (as a first version of the rule did)
+        // cut the support by 39 %.
+        let r = RADIUS as f64;
+        let (bar, half_gap) = (0.1 * r, 0.105 * r);
+        let cylinder = |name: &str, x: f64| {
+            json!({"name": name, "material": "w", "shape": {"type": "cylinder", "axis_start": [x, -0.05, 0],
             "axis_end": [x, 0.05, 0], "radius": bar, "contact": "outside"}})
-    };
-    let height = ((r + bar - 0.02 * r).powi(2) - half_gap * half_gap).sqrt() as f32;
-    let force = |walls: serde_json::Value| {
-        let world = world(&base_case(linear_material(1e5, 0.5, 0.4, 0.05), [0.0; 3], walls, 0.02));
-        let p = sphere(Vec3::new(0.0, 0.0, height), RADIUS, Vec3::new(0.05, 0.1, -0.02));
-        let mut s = stepper(&world, &[p], 1);
-        // One step: the sphere has moved as far in every set-up (its first force is the first
-        // step's), so the forces add up exactly where the contacts are independent.
-        step(&mut s, 1);
-        s.state().particles.force[0].truncate()
-    };
-    let both = force(json!([cylinder("left", -half_gap), cylinder("right", half_gap)]));
-    let apart = force(json!([cylinder("left", -half_gap)])) + force(json!([cylinder("right", half_gap)]));
-    println!("two bars: {both} N, each alone summed: {apart} N");
-    assert!((both - apart).length() <= 1e-5 * apart.length(), "{both} N against {apart} N");
+        };
+        let height = ((r + bar - 0.02 * r).powi(2) - half_gap * half_gap).sqrt() as f32;
+        let force = |walls: serde_json::Value| {
+            let world = world(&base_case(law.material(0.5, 0.4, 0.05), [0.0; 3], walls, 0.02));
+            let p = sphere(Vec3::new(0.0, 0.0, height), RADIUS, Vec3::new(0.05, 0.1, -0.02));
+            let mut s = stepper(&world, &[p], 1);
+            // One step: the sphere has moved as far in every set-up (its first force is the first
+            // step's), so the forces add up exactly where the contacts are independent.
+            step(&mut s, 1);
+            s.state().particles.force[0].truncate()
+        };
+        let both = force(json!([cylinder("left", -half_gap), cylinder("right", half_gap)]));
+        let apart = force(json!([cylinder("left", -half_gap)])) + force(json!([cylinder("right", half_gap)]));
+        println!("{law:?}: two bars: {both} N, each alone summed: {apart} N");
+        assert!((both - apart).length() <= 1e-5 * apart.length(), "{both} N against {apart} N");
+    }
 }
 
 #[test]
 fn a_roll_turning_at_rpm_spins_a_sphere_on_it_up_to_rolling() {
-    // A roll of radius 50 mm about +y at 60/(2π) rpm (1 rad/s): its top moves at V = 0.05 m/s
-    // along +x (right-hand rule). A sphere set down on the top slides until it rolls, after
-    // 2 V / (7 μ g) = 3.6 ms, leaving at 2/7 V with ω = −5/2 v / r about y (angular momentum about
-    // the contact point is conserved, as on a belt). It is read at 6 ms, when rolling off the top
-    // has sped it up by about 0.1 % (0.7 % by 12 ms).
-    let (roll, rpm, mu) = (0.05f64, 60.0 / std::f64::consts::TAU, 0.4f64);
-    let walls = json!([{"name": "roll", "material": "w", "shape": {"type": "cylinder", "axis_start": [0, -0.05, -roll],
+    for law in LAWS {
+        // A roll of radius 50 mm about +y at 60/(2π) rpm (1 rad/s): its top moves at V = 0.05 m/s
+        // along +x (right-hand rule). A sphere set down on the top slides until it rolls, after
+        // 2 V / (7 μ g) = 3.6 ms, leaving at 2/7 V with ω = −5/2 v / r about y (angular momentum about
+        // the contact point is conserved, as on a belt). It is read at 6 ms, when rolling off the top
+        // has sped it up by about 0.1 % (0.7 % by 12 ms).
+        let (roll, rpm, mu) = (0.05f64, 60.0 / std::f64::consts::TAU, 0.4f64);
+        let walls = json!([{"name": "roll", "material": "w", "shape": {"type": "cylinder", "axis_start": [0, -0.05, -roll],
         "axis_end": [0, 0.05, -roll], "radius": roll, "rpm": rpm}}]);
-    let mut case = base_case(linear_material(1e5, 0.5, mu, 0.0), [0.0, 0.0, -9.81], walls, 0.02);
-    case["domain"] = json!({"min": [-0.12, -0.12, -0.12], "max": [0.12, 0.12, 0.06]});
-    let world = world(&case);
-    let mut s = stepper(&world, &[sphere(Vec3::new(0.0, 0.0, RADIUS), RADIUS, Vec3::ZERO)], 1);
-    step(&mut s, (0.006 / world.timing.dt as f64) as usize);
-    let p = &s.state().particles;
-    let (v, w) = (p.velocity[0].truncate(), p.angular_velocity[0].truncate());
-    let surface_speed = roll * rpm * std::f64::consts::TAU / 60.0;
-    println!("v {v:?}, ω {w:?}; 2/7 V = {:.6e} m/s", 2.0 / 7.0 * surface_speed);
-    assert!(rel(v.x as f64, 2.0 / 7.0 * surface_speed) < 0.01, "v_x = {}", v.x);
-    assert!(rel(w.y as f64, -2.5 * v.x as f64 / RADIUS as f64) < 0.01, "ω_y = {}", w.y);
+        let mut case = base_case(law.material(0.5, mu, 0.0), [0.0, 0.0, -9.81], walls, 0.02);
+        case["domain"] = json!({"min": [-0.12, -0.12, -0.12], "max": [0.12, 0.12, 0.06]});
+        let world = world(&case);
+        let mut s = stepper(&world, &[sphere(Vec3::new(0.0, 0.0, RADIUS), RADIUS, Vec3::ZERO)], 1);
+        step(&mut s, (0.006 / world.timing.dt as f64) as usize);
+        let p = &s.state().particles;
+        let (v, w) = (p.velocity[0].truncate(), p.angular_velocity[0].truncate());
+        let surface_speed = roll * rpm * std::f64::consts::TAU / 60.0;
+        println!("{law:?}: v {v:?}, ω {w:?}; 2/7 V = {:.6e} m/s", 2.0 / 7.0 * surface_speed);
+        assert!(rel(v.x as f64, 2.0 / 7.0 * surface_speed) < 0.01, "v_x = {}", v.x);
+        assert!(rel(w.y as f64, -2.5 * v.x as f64 / RADIUS as f64) < 0.01, "ω_y = {}", w.y);
+    }
 }
 
 /// A fill box and an inflow box that cross a wall (a tilted plane, both sides) leave empty the
