@@ -49,26 +49,30 @@ struct ContactResult {
     elastic_energy: f32,
 }
 
-fn resolve_contact(p: ContactParams, normal: vec3<f32>, overlap: f32, contact_velocity: vec3<f32>,
+// The tangential and rolling laws of one contact whose normal law gave `n`, with the friction
+// of a shallow fold's contacts shared (`fold_pressing`: theirs; the CPU's resolve_contact).
+fn resolve_contact(p: ContactParams, normal: vec3<f32>, n: NormalContact, contact_velocity: vec3<f32>,
                    relative_angular_velocity: vec3<f32>, radius: f32, m_eff: f32, r_eff: f32, rolling_inertia: f32,
-                   shared_normal_force: f32, spring: vec3<f32>, spring_torque: vec3<f32>, dt: f32,
+                   pressing: f32, fold_pressing: f32, spring: vec3<f32>, spring_torque: vec3<f32>, dt: f32,
                    work_share: f32) -> ContactResult {
-    let overlap_rate = dot(contact_velocity, normal);
-    let tangential_velocity = contact_velocity - normal * overlap_rate;
-    let n = normal_force(p, overlap, overlap_rate, m_eff, r_eff);
-    // The normal force that presses the contact for friction and rolling resistance.
-    let pressing = max(n.force - shared_normal_force, 0.0);
-    let t = tangential_force(p, spring, normal, tangential_velocity, pressing, n.stiffness, m_eff, dt);
-    let r = rolling_torque(p, spring_torque, normal, relative_angular_velocity, pressing, n.stiffness, r_eff,
+    let tangential_velocity = contact_velocity - normal * dot(contact_velocity, normal);
+    let together = pressing + fold_pressing;
+    var share = 1.0;
+    if fold_pressing > 0.0 {
+        share = pressing / together;
+    }
+    let t = tangential_force(p, spring, normal, tangential_velocity, together, n.stiffness, m_eff, dt);
+    let r = rolling_torque(p, spring_torque, normal, relative_angular_velocity, together, n.stiffness, r_eff,
                            rolling_inertia, dt);
+    let friction = t.force * share;
     return ContactResult(
-        t.force - normal * n.force,
-        cross(normal * radius, t.force) + r.torque,
+        friction - normal * n.force,
+        cross(normal * radius, friction) + r.torque * share,
         t.spring,
         r.spring_torque,
-        work_share * (n.damping_power * dt + t.damping_work + r.damping_work),
-        work_share * (t.sliding_work + r.plastic_work),
-        work_share * (n.elastic_energy + t.elastic_energy + r.elastic_energy),
+        work_share * (n.damping_power * dt + share * (t.damping_work + r.damping_work)),
+        work_share * (share * (t.sliding_work + r.plastic_work)),
+        work_share * (n.elastic_energy + share * (t.elastic_energy + r.elastic_energy)),
     );
 }
 
@@ -186,6 +190,20 @@ fn wall_contact_radius(prim: WallPrimitive, feature: u32, radius: f32, offset: v
         curvature = -radial_share;
     }
     return radius * sqrt(cylinder / (cylinder + curvature * radius));
+}
+
+// The normal part of a kept wall contact (the CPU's WallNormal; `law` and `pressing` zero apart,
+// `wedge_law` zero without a wedge).
+struct WallNormal {
+    normal: vec3<f32>,
+    gap: f32,
+    contact_velocity: vec3<f32>,
+    r_eff: f32,
+    law: NormalContact,
+    wedge_normal: vec3<f32>,
+    wedge_law: NormalContact,
+    pressing: f32,
+    fold: u32,
 }
 
 struct WallCandidate {
@@ -362,9 +380,10 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
                 let lever_i = 0.4 * mass * radius * radius + mass * radius * radius;
                 let lever_j = 0.4 * mass_j * pj.w * pj.w + mass_j * pj.w * pj.w;
                 let rolling_inertia = lever_i * lever_j / (lever_i + lever_j);
-                r = resolve_contact(table, normal, overlap, contact_velocity, omega - omega_j, radius, m_eff,
-                                    r_eff, rolling_inertia, 0.0, history.tangential_spring, history.rolling_torque,
-                                    dt, 0.5);
+                let n = normal_force(table, overlap, dot(contact_velocity, normal), m_eff, r_eff);
+                r = resolve_contact(table, normal, n, contact_velocity, omega - omega_j, radius, m_eff, r_eff,
+                                    rolling_inertia, n.force, 0.0, history.tangential_spring,
+                                    history.rolling_torque, dt, 0.5);
                 summary.particle_damping += r.damping_work;
                 summary.particle_sliding += r.sliding_work;
                 summary.elastic_energy += r.elastic_energy;
@@ -527,6 +546,8 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
     var bridge_from: array<u32, 16>;
     var defers_bridge: array<bool, 16>;
     var wedges: array<WedgePoint, 16>;
+    // The nearer contact each wedge is shared with, by index into `accepted`.
+    var wedge_with_of: array<u32, 16>;
     for (var a = 0u; a < n_accepted; a += 1u) {
         let cand = candidates[accepted[a]];
         let prim = primitives[cand.primitive];
@@ -568,6 +589,7 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
                 }
             }
             wedges[a] = wedge;
+            wedge_with_of[a] = wedge_with;
             defers_bridge[a] = wedge.found && (forms[wedge_with] || holds_wall_bridge(wall_row, history_of[wedge_with]));
             forms[a] = history_of[a] == EMPTY_SLOT && table.bridge_law != BRIDGE_NONE && !defers_bridge[a];
             if forms[a] {
@@ -626,6 +648,42 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
             liquid -= given;
         }
     }
+    // First each kept contact's normal law and the wedge it gives back, then friction shared by
+    // the contacts of one shallow fold (the CPU's resolve_wall_contacts says why).
+    var normals: array<WallNormal, 16>;
+    var fold_pressing: array<f32, 16>;
+    for (var a = 0u; a < n_accepted; a += 1u) {
+        fold_pressing[a] = 0.0;
+        if !keep[a] {
+            continue;
+        }
+        let cand = candidates[accepted[a]];
+        let prim = primitives[cand.primitive];
+        let table = contact_tables[wall_tables + prim.material];
+        let distance = sqrt(cand.distance2);
+        let normal = cand.offset / distance;
+        let gap = distance - radius;
+        let surface = wall_velocity(prim, cand.point);
+        let contact_velocity = v + cross(omega * radius, normal) - surface;
+        let r_eff = wall_contact_radius(prim, cand.feature, radius, cand.offset);
+        var m = WallNormal(normal, gap, contact_velocity, r_eff, NormalContact(0.0, 0.0, 0.0, 0.0), vec3<f32>(0.0),
+                           NormalContact(0.0, 0.0, 0.0, 0.0), 0.0, a);
+        if gap < 0.0 {
+            m.law = normal_force(table, -gap, dot(contact_velocity, normal), mass, r_eff);
+            var wedge_taken = 0.0;
+            let wedge = wedges[a];
+            if wedge.found {
+                let depth = sqrt(dot(wedge.point, wedge.point));
+                m.wedge_normal = wedge.point / depth;
+                m.wedge_law = normal_force(table, radius - depth, dot(v - surface, m.wedge_normal), mass, r_eff);
+                wedge_taken = m.wedge_law.force;
+                m.fold = normals[wedge_with_of[a]].fold;
+            }
+            m.pressing = max(m.law.force - wedge_taken, 0.0);
+        }
+        fold_pressing[m.fold] += m.pressing;
+        normals[a] = m;
+    }
     var kept = 0u;
     for (var a = 0u; a < n_accepted; a += 1u) {
         if !keep[a] {
@@ -634,17 +692,18 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         let cand = candidates[accepted[a]];
         let prim = primitives[cand.primitive];
         let table = contact_tables[wall_tables + prim.material];
+        let m = normals[a];
         var history = WallContactSlot(vec3<f32>(0.0), EMPTY_SLOT, vec3<f32>(0.0), 0.0, vec3<f32>(0.0), 0u,
                                       vec3<f32>(0.0), FEATURE_FACE);
         if history_of[a] != EMPTY_SLOT {
             history = wall_contacts_old[wall_row + history_of[a]];
         }
-        let distance = sqrt(cand.distance2);
-        let normal = cand.offset / distance;
-        let gap = distance - radius;
-        let surface = wall_velocity(prim, cand.point);
-        let contact_velocity = v + cross(omega * radius, normal) - surface;
-        let r_eff = wall_contact_radius(prim, cand.feature, radius, cand.offset);
+        // A contact that begins inside a nearer one's wedge continues that one's springs.
+        var springs = history;
+        let wedge = wedges[a];
+        if wedge.found && history_of[a] == EMPTY_SLOT && history_of[wedge_with_of[a]] != EMPTY_SLOT {
+            springs = wall_contacts_old[wall_row + history_of[wedge_with_of[a]]];
+        }
         var bridge_volume = history.bridge_volume;
         if forms[a] {
             bridge_volume = bridge_share(radius, 0.0) * liquid_scale;
@@ -652,39 +711,30 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         } else if bridge_from[a] != EMPTY_SLOT {
             bridge_volume = wall_contacts_old[wall_row + bridge_from[a]].bridge_volume;
         }
-        let touching = gap < 0.0;
+        let touching = m.gap < 0.0;
         var r = ContactResult();
-        // The most this contact shares with a nearer one, taken back (the CPU's
-        // resolve_wall_contacts says why).
-        let wedge = wedges[a];
         var wedge_force = vec3<f32>(0.0);
-        var shared_normal_force = 0.0;
         if wedge.found {
-            let depth = sqrt(dot(wedge.point, wedge.point));
-            let wedge_normal = wedge.point / depth;
-            let n = normal_force(table, radius - depth, dot(v - surface, wedge_normal), mass, r_eff);
-            wedge_force = wedge_normal * n.force;
-            shared_normal_force = n.force;
-            summary.wall_damping -= n.damping_power * dt;
-            summary.elastic_energy -= n.elastic_energy;
+            wedge_force = m.wedge_normal * m.wedge_law.force;
+            summary.wall_damping -= m.wedge_law.damping_power * dt;
+            summary.elastic_energy -= m.wedge_law.elastic_energy;
         }
         if touching {
-            let overlap = -gap;
             let rolling_inertia = 0.4 * mass * radius * radius + mass * radius * radius;
-            r = resolve_contact(table, normal, overlap, contact_velocity, omega - prim.angular_velocity, radius, mass,
-                                r_eff, rolling_inertia, shared_normal_force, history.tangential_spring,
-                                history.rolling_torque, dt, 1.0);
+            r = resolve_contact(table, m.normal, m.law, m.contact_velocity, omega - prim.angular_velocity, radius,
+                                mass, m.r_eff, rolling_inertia, m.pressing, fold_pressing[m.fold] - m.pressing,
+                                springs.tangential_spring, springs.rolling_torque, dt, 1.0);
             summary.wall_damping += r.damping_work;
             summary.wall_sliding += r.sliding_work;
             summary.elastic_energy += r.elastic_energy;
-            let ratio = overlap / radius;
+            let ratio = -m.gap / radius;
             if ratio > summary.max_overlap_ratio {
                 summary.max_overlap_ratio = ratio;
                 summary.max_overlap_partner = WALL_PARTNER | cand.primitive;
             }
         }
-        let bridge = bridge_force(table, bridge_volume, gap, radius, 0.0, r_eff, normal, dot(contact_velocity, normal),
-                                  dt, 1.0);
+        let bridge = bridge_force(table, bridge_volume, m.gap, radius, 0.0, m.r_eff, m.normal,
+                                  dot(m.contact_velocity, m.normal), dt, 1.0);
         summary.wall_damping += bridge.damping_work;
         let total = (r.force + wedge_force) + bridge.force;
         force += total;

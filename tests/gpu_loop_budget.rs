@@ -262,7 +262,7 @@ fn compare(world: &World, cpu: &Outputs, gpu: &ContactPassOutput) -> Result<Agre
 /// loop by loop: a loop of n iterations n + 1 passes, a skipped one 1, a vector pass counted while
 /// any lane is in the loop). Exact for the row lengths, the neighbour scan round by round, the
 /// contact laws of the listed neighbours with their history search, the wall candidates and their
-/// sorting; the de-duplication and wall history loops after them
+/// sorting; the de-duplication, wall history and wall normal-law loops after them
 /// are taken at their bound (under 1,000 passes).
 fn modelled_passes(world: &World, p: &Particles, cells: &CellLists, lanes: std::ops::Range<usize>) -> u64 {
     let s = world.contact_slots();
@@ -439,7 +439,7 @@ fn modelled_passes(world: &World, p: &Particles, cells: &CellLists, lanes: std::
         + (w + 1)
         + w * (w + 1) / 2
         + w * (wsl + 1)
-        + (wsl + 1) * 4
+        + (wsl + 1) * 5
         + wsl * (wsl + 1)
         + wsl * ((wsl + 1) + wsl * (wsl + 1))
 }

@@ -295,42 +295,64 @@ fn trough_triangles(rc: f64, facets: usize, segments: usize) -> Vec<[[f64; 3]; 3
     triangles
 }
 
-/// A sphere released at rest 14.5° up a trough of `trough_triangles(rc, 180, segments)` (1°
-/// facets), over a facet's middle at its resting overlap, frictionless and undamped: the largest
-/// drift of its energy over 1 s as a fraction of the release energy m g h, the largest wall force
-/// along the trough as a fraction of its weight, and the world and start.
-fn rock_in_trough(
-    rc: f64,
-    segments: usize,
-) -> (f64, f64, std::sync::Arc<granflow::world::World>, granflow::world::particles::NewParticle) {
+/// How a sphere rocked in a trough: the largest drift of its energy as a fraction of the release
+/// energy m g h, the largest wall force along the trough as a fraction of its weight, the times
+/// its velocity across the trough changed sign (half periods apart) and the work of sliding.
+struct Rocking {
+    drift: f64,
+    along: f64,
+    turns: Vec<f64>,
+    /// The work of sliding at the wall, as a fraction of m g h.
+    sliding: f64,
+    world: std::sync::Arc<granflow::world::World>,
+    start: granflow::world::particles::NewParticle,
+}
+
+/// A sphere released at rest 14.5° up a trough of radius `rc` about y (the mid-angle of a 1° facet
+/// of `trough_triangles(rc, 180, segments)`), undamped (e = 1) with `friction`, rocked for
+/// `seconds`. `segments` 0: the trough is an analytic drum of that radius instead of a mesh.
+fn rock_in_trough(rc: f64, segments: usize, friction: f64, seconds: f64) -> Rocking {
     let facets = 180;
-    let walls = mesh_wall(mesh_stl("trough", &trough_triangles(rc, facets, segments)));
-    let world = world(&base_case(linear_material(FOLD_STIFFNESS, 1.0, 0.0, 0.0), [0.0, 0.0, -9.81], walls, 0.02));
+    let facet = std::f64::consts::PI / facets as f64;
+    let (walls, surface) = if segments == 0 {
+        let drum = json!([{"name": "drum", "material": "w", "shape": {"type": "cylinder", "axis_start": [0, -0.05, 0],
+            "axis_end": [0, 0.05, 0], "radius": rc, "contact": "inside"}}]);
+        (drum, rc)
+    } else {
+        (mesh_wall(mesh_stl("trough", &trough_triangles(rc, facets, segments))), rc * (0.5 * facet).cos())
+    };
+    let material = linear_material(FOLD_STIFFNESS, 1.0, friction, 0.0);
+    let world = world(&base_case(material, [0.0, 0.0, -9.81], walls, 0.02));
     let (r, g) = (RADIUS as f64, 9.81);
     let mass = sphere(Vec3::ZERO, RADIUS, Vec3::ZERO).mass as f64;
-    let facet = std::f64::consts::PI / facets as f64;
     let angle = ((14.5f64.to_radians() / facet).floor() + 0.5) * facet;
-    let centre = rc * (0.5 * facet).cos() - r + mass * g / FOLD_STIFFNESS;
+    let centre = surface - r + mass * g / FOLD_STIFFNESS;
     let start =
         sphere(Vec3::new((centre * angle.sin()) as f32, 0.0005, (-centre * angle.cos()) as f32), RADIUS, Vec3::ZERO);
     let release = mass * g * centre * (1.0 - angle.cos());
     let mut s = stepper(&world, &[start], 1);
     let mut totals = granflow::record::Totals::default();
+    let dt = world.timing.dt;
     let mut energy = |s: &mut granflow::cpu::CpuStepper| {
         s.step(&mut totals).expect("no blow-up");
         let along = s.wall_forces()[0].y.abs() as f64;
         let st = s.state();
         let z = st.particles.position[0].z as f64 + st.particles.position_residual[0].z as f64;
-        (st.particles.kinetic_energy() + mass * g * z + st.elastic_energy, along)
+        (st.particles.kinetic_energy() + mass * g * z + st.elastic_energy, along, st.particles.velocity[0].x as f64)
     };
-    let (e0, _) = energy(&mut s);
-    let (mut drift, mut along) = (0.0f64, 0.0f64);
-    for _ in 0..(1.0 / world.timing.dt) as usize {
-        let (e, f) = energy(&mut s);
+    let (e0, _, mut v_before) = energy(&mut s);
+    let (mut drift, mut along, mut turns) = (0.0f64, 0.0f64, Vec::new());
+    for k in 0..(seconds / dt) as usize {
+        let (e, f, v) = energy(&mut s);
         drift = drift.max((e - e0).abs() / release);
         along = along.max(f / (mass * g));
+        if v_before != 0.0 && v * v_before <= 0.0 {
+            // Linear between the two steps' velocities.
+            turns.push((k as f64 + 1.0 + v_before / (v_before - v)) * dt);
+        }
+        v_before = v;
     }
-    (drift, along, world, start)
+    Rocking { drift, along, turns, sliding: totals.wall_sliding / release, world, start }
 }
 
 #[test]
@@ -348,13 +370,46 @@ fn a_sphere_rocking_in_a_finely_tessellated_trough_keeps_its_energy() {
     // too (in 1 mm lengths: 2.3×10⁻² m g h and 0.11 m g; R_c = 4 r: up to 5 contacts, 1.7 m g h).
     // On the GPU (lavapipe in CI) the first 0.1 s of the first and the second end in the CPU's state.
     for (k, (radii, segments)) in [(10.0, 1), (10.0, 100), (4.0, 1), (2.0, 1), (1.5, 1)].into_iter().enumerate() {
-        let (drift, along, world, start) = rock_in_trough(radii * RADIUS as f64, segments);
+        let Rocking { drift, along, world, start, .. } = rock_in_trough(radii * RADIUS as f64, segments, 0.0, 1.0);
         let label = format!("R_c = {radii} r in {segments} length(s)");
         println!("{label}: energy drift {drift:.3e} of m g h, largest force along the trough {along:.3e} m g");
         assert!(drift < 1e-3, "{label}: the energy drifted by {drift:.3e} of m g h");
         assert!(along < 2e-3, "{label}: a force along the trough of {along:.3e} m g");
         if k < 2 {
             assert_gpu_follows_cpu(&world, start, (0.1 / world.timing.dt) as usize, &label, 0.1);
+        }
+    }
+}
+
+/// A sphere rolling without slip (μ = 0.5, e = 1: no dashpots) in a trough of R_c = 10 r tessellated
+/// in 1° facets as CAD exports it, and in an analytic drum of that radius, for 2 s (some 250 folds
+/// crossed, its tangential spring passing from facet to facet): its energy, springs included,
+/// stays within 10⁻³ of the release energy m g h, and it rocks with the period of a sphere rolling
+/// in a cylinder, 2π sqrt(7 (R_c - r) / (5 g)) times the pendulum's amplitude factor
+/// (2/π) K(sin(θ0/2)) = 1.00402 at θ0 = 14.5°, within 0.5 % on the mesh and on the drum.
+#[test]
+fn a_sphere_rolling_in_a_finely_tessellated_trough_keeps_its_energy_and_period() {
+    let (rc, r, g) = (10.0 * RADIUS as f64, RADIUS as f64, 9.81);
+    let period = std::f64::consts::TAU * (7.0 * (rc - r) / (5.0 * g)).sqrt() * 1.00402;
+    for (label, segments) in [("mesh, 100 mm strips", 1), ("mesh, 1 mm lengths", 100), ("drum", 0)] {
+        let rocking = rock_in_trough(rc, segments, 0.5, 2.0);
+        let turns = &rocking.turns;
+        let measured = 2.0 * (turns[turns.len() - 1] - turns[0]) / (turns.len() - 1) as f64;
+        println!(
+            "{label}: energy drift {:.3e} of m g h, sliding work {:.3e} of it, force along {:.3e} m g, period \
+             {measured:.5} s over {} half periods (rolling theory {period:.5} s, {:+.3} %)",
+            rocking.drift,
+            rocking.sliding,
+            rocking.along,
+            turns.len() - 1,
+            100.0 * (measured / period - 1.0)
+        );
+        assert!(turns.len() >= 7, "{label}: {} turns in 2 s", turns.len());
+        assert!(rocking.drift < 1e-3, "{label}: the energy drifted by {:.3e} of m g h", rocking.drift);
+        assert!(rel(measured, period) < 5e-3, "{label}: period {measured} s against {period} s");
+        if segments == 1 {
+            let steps = (0.1 / rocking.world.timing.dt) as usize;
+            assert_gpu_follows_cpu(&rocking.world, rocking.start, steps, label, 0.1);
         }
     }
 }

@@ -25,7 +25,7 @@ use crate::physics::wall_geometry::{
     TriangleContact, closest_point_on_cylinder, closest_point_on_plane, closest_point_on_triangle,
     distance_to_cylinder_solid, is_duplicate_contact, lies_on_triangle, same_point_tolerance, shared_wedge_point,
 };
-use crate::physics::{normal_force, rolling_torque, tangential_force};
+use crate::physics::{NormalContact, normal_force, rolling_torque, tangential_force};
 use crate::world::World;
 use crate::world::particles::{Particles, liquid_given_to, occupied, sphere_inertia};
 use glam::{Vec3A, Vec4};
@@ -125,23 +125,30 @@ struct ContactResult {
     rolling_torque: Vec3A,
 }
 
-/// Shared by particle and wall contacts: normal, tangential and rolling laws for one contact.
+/// Shared by particle and wall contacts: the tangential and rolling laws of one contact whose
+/// normal law gave `n`, and the forces and work of all three. `pressing` is the normal force that
+/// presses the contact for friction and rolling resistance (its own, less any overlap it shares
+/// with a nearer wall contact), and `fold_pressing` that of the contacts it forms one contact with
+/// across a shallow fold of a wall (0: none; `resolve_wall_contacts`): they share one friction,
+/// capped by their pressing together, each its share of it (the springs the same, each contact
+/// holding a copy).
 /// Inlined with the laws it calls: out of line, one call per contact with 16 arguments cost more
 /// than the laws (500 dense-settle steps on one thread, with the prefetch: 5.4-6.8 s inlined,
-/// 8.5-11 s not).
+/// 8.5-11 s not). Particle contacts pass `fold_pressing` 0, which folds their share to 1.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn resolve_contact(
     params: &ContactParams,
     normal: Vec3A,
-    overlap: f32,
+    n: &NormalContact,
     contact_velocity: Vec3A,
     relative_angular_velocity: Vec3A,
     radius: f32,
     m_eff: f32,
     r_eff: f32,
     rolling_inertia: impl FnOnce() -> f32,
-    shared_normal_force: f32,
+    pressing: f32,
+    fold_pressing: f32,
     spring: Vec3A,
     spring_torque: Vec3A,
     dt: f32,
@@ -150,29 +157,28 @@ fn resolve_contact(
     sliding_work: &mut f32,
     elastic_energy: &mut f32,
 ) -> ContactResult {
-    let overlap_rate = contact_velocity.dot(normal);
-    let tangential_velocity = contact_velocity - normal * overlap_rate;
-    let n = normal_force(params, overlap, overlap_rate, m_eff, r_eff);
-    // The normal force that presses the contact for friction and rolling resistance.
-    let pressing = (n.force - shared_normal_force).max(0.0);
-    let t = tangential_force(params, spring, normal, tangential_velocity, pressing, n.stiffness, m_eff, dt);
+    let tangential_velocity = contact_velocity - normal * contact_velocity.dot(normal);
+    let together = pressing + fold_pressing;
+    let share = if fold_pressing > 0.0 { pressing / together } else { 1.0 };
+    let t = tangential_force(params, spring, normal, tangential_velocity, together, n.stiffness, m_eff, dt);
     let r = rolling_torque(
         params,
         spring_torque,
         normal,
         relative_angular_velocity,
-        pressing,
+        together,
         n.stiffness,
         r_eff,
         rolling_inertia,
         dt,
     );
-    *damping_work += work_share * (n.damping_power * dt + t.damping_work + r.damping_work);
-    *sliding_work += work_share * (t.sliding_work + r.plastic_work);
-    *elastic_energy += work_share * (n.elastic_energy + t.elastic_energy + r.elastic_energy);
+    *damping_work += work_share * (n.damping_power * dt + share * (t.damping_work + r.damping_work));
+    *sliding_work += work_share * (share * (t.sliding_work + r.plastic_work));
+    *elastic_energy += work_share * (n.elastic_energy + share * (t.elastic_energy + r.elastic_energy));
+    let friction = t.force * share;
     ContactResult {
-        force: t.force - normal * n.force,
-        torque: (normal * radius).cross(t.force) + r.torque,
+        force: friction - normal * n.force,
+        torque: (normal * radius).cross(friction) + r.torque * share,
         tangential_spring: t.spring,
         rolling_torque: r.spring_torque,
     }
@@ -368,13 +374,13 @@ struct WallScratch {
     /// whether it stays in the row, whether it forms a bridge, the old slot whose bridge it takes
     /// over (`usize::MAX`: none), whether it shares overlap with a nearer contact that holds a
     /// bridge (its meniscus is that one's), and the deepest wedge it shares with a nearer
-    /// contact (`deepest_shared_wedge`).
+    /// contact with that contact's index in `accepted` (`deepest_shared_wedge`).
     history_of: [usize; MAX_WALL_CANDIDATES],
     keep: [bool; MAX_WALL_CANDIDATES],
     forms: [bool; MAX_WALL_CANDIDATES],
     bridge_from: [usize; MAX_WALL_CANDIDATES],
     defers_bridge: [bool; MAX_WALL_CANDIDATES],
-    wedge: [Option<Vec3A>; MAX_WALL_CANDIDATES],
+    wedge: [Option<(Vec3A, usize)>; MAX_WALL_CANDIDATES],
     /// Per old wall slot: continued by some accepted candidate.
     taken: [bool; MAX_WALL_CANDIDATES],
 }
@@ -557,7 +563,7 @@ fn select_wall_contacts(
         if gap < 0.0 {
             keep[a] = true;
             let shared = deepest_shared_wedge(inp, body, &candidates[..found], &accepted[..a], cand);
-            wedge[a] = shared.map(|(point, _)| point);
+            wedge[a] = shared;
             defers_bridge[a] = shared.is_some_and(|(_, b)| forms[b] || own_bridge(history_of[b]));
             forms[a] = history_of[a] == usize::MAX && table.bridge_law != BRIDGE_NONE && !defers_bridge[a];
             if forms[a] {
@@ -641,9 +647,40 @@ fn deepest_shared_wedge(
     deepest
 }
 
+/// The normal part of a kept wall contact (`resolve_wall_contacts`' first pass).
+#[derive(Clone, Copy, Default)]
+struct WallNormal {
+    /// From the centre to the wall.
+    normal: Vec3A,
+    gap: f32,
+    contact_velocity: Vec3A,
+    r_eff: f32,
+    /// The normal law (touching contacts only).
+    law: Option<NormalContact>,
+    /// The wedge shared with a nearer contact: its normal and its normal law.
+    wedge: Option<(Vec3A, NormalContact)>,
+    /// The normal force pressing the contact for friction, its own less its wedge's.
+    pressing: f32,
+    /// The nearest contact of the fold it lies on (itself when it shares no wedge), by index into
+    /// `accepted`.
+    fold: usize,
+}
+
 /// Wall contacts, second half: resolves the contacts `select_wall_contacts` accepted and kept, in
 /// its order, giving the bridges it formed their share (`liquid_scale`) of the free `liquid`;
 /// writes them to the wall row `row` and returns how many it wrote.
+///
+/// A first pass takes each contact's normal law, and the wedge it shares with a nearer contact
+/// back (`deepest_shared_wedge`): the normal law at that wedge with the opposite sign, whose force
+/// then no longer presses this contact for friction and rolling resistance. The deepest wedge
+/// only: where three contacts overlap, each of the farther two would otherwise take the shared
+/// part back once more (a wedge is never deeper than its contacts, so the elastic balance never
+/// pulls; physics.md, section 7). Contacts linked by shared wedges lie on one shallow fold and are
+/// one contact, so they share one friction too: the second pass resolves each with the pressing
+/// of the fold's contacts together, and each takes its share (`resolve_contact`); a contact that
+/// begins inside a nearer one's wedge starts from that one's springs. Before, each held a spring of
+/// its own, and the one a sphere rolled off slipped its spring away: a sphere rolling in a trough
+/// of 1° facets dissipated 6.7×10⁻³ of its energy in 2 s (validation.md, Walls).
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
 fn resolve_wall_contacts(
@@ -660,7 +697,36 @@ fn resolve_wall_contacts(
 ) -> usize {
     let Body { v, omega, radius, mass, material, .. } = *body;
     let dt = inp.params.dt;
-    let WallScratch { candidates, old: old_wall, accepted, history_of, keep, forms, .. } = w;
+    let WallScratch { candidates, old: old_wall, accepted, history_of, keep, forms, wedge, .. } = w;
+    let mut normals = [WallNormal::default(); MAX_WALL_CANDIDATES];
+    // The pressing of each fold's contacts together, at its nearest contact's index.
+    let mut fold_pressing = [0.0f32; MAX_WALL_CANDIDATES];
+    for (a, &k) in accepted[..n_accepted].iter().enumerate() {
+        if !keep[a] {
+            continue;
+        }
+        let cand = candidates[k];
+        let prim = &inp.primitives[cand.primitive as usize];
+        let table = inp.wall_params(material, prim);
+        let distance = cand.distance2.sqrt();
+        let normal = cand.offset / distance;
+        let gap = distance - radius;
+        let surface = wall_velocity(prim, cand.point);
+        let contact_velocity = v + (omega * radius).cross(normal) - surface;
+        let r_eff = wall_contact_radius(prim, cand.feature, radius, cand.offset);
+        let law = (gap < 0.0).then(|| normal_force(table, -gap, contact_velocity.dot(normal), mass, r_eff));
+        let shared = wedge[a].map(|(point, _)| {
+            let depth = point.length();
+            let wedge_normal = point / depth;
+            // The wedge's depth changes with the centre's motion alone (the sphere's spin moves no
+            // point of the wedge).
+            (wedge_normal, normal_force(table, radius - depth, (v - surface).dot(wedge_normal), mass, r_eff))
+        });
+        let pressing = law.map_or(0.0, |n| (n.force - shared.map_or(0.0, |(_, s)| s.force)).max(0.0));
+        let fold = wedge[a].map_or(a, |(_, b)| normals[b].fold);
+        fold_pressing[fold] += pressing;
+        normals[a] = WallNormal { normal, gap, contact_velocity, r_eff, law, wedge: shared, pressing, fold };
+    }
     let mut kept = 0usize;
     for (a, &k) in accepted[..n_accepted].iter().enumerate() {
         if !keep[a] {
@@ -669,13 +735,13 @@ fn resolve_wall_contacts(
         let cand = candidates[k];
         let prim = &inp.primitives[cand.primitive as usize];
         let table = inp.wall_params(material, prim);
+        let WallNormal { normal, gap, contact_velocity, r_eff, law, wedge: shared, pressing, fold } = normals[a];
         let history = if history_of[a] == usize::MAX { WallContactSlot::default() } else { old_wall[history_of[a]] };
-        let distance = cand.distance2.sqrt();
-        let normal = cand.offset / distance;
-        let gap = distance - radius;
-        let surface = wall_velocity(prim, cand.point);
-        let contact_velocity = v + (omega * radius).cross(normal) - surface;
-        let r_eff = wall_contact_radius(prim, cand.feature, radius, cand.offset);
+        // A contact that begins inside a nearer one's wedge continues that one's springs.
+        let springs = match wedge[a] {
+            Some((_, b)) if history_of[a] == usize::MAX && history_of[b] != usize::MAX => old_wall[history_of[b]],
+            _ => history,
+        };
         let bridge_volume = if forms[a] {
             bridge_share(radius, 0.0) * liquid_scale
         } else if w.bridge_from[a] != usize::MAX {
@@ -686,50 +752,36 @@ fn resolve_wall_contacts(
         if forms[a] {
             *liquid -= bridge_volume;
         }
-        let touching = gap < 0.0;
         let mut result = ContactResult::default();
-        // The most this contact shares with a nearer one, taken back (`deepest_shared_wedge`): the
-        // normal law at that wedge with the opposite sign, whose force then no longer presses
-        // this contact for friction and rolling resistance. The deepest wedge only: where three
-        // contacts overlap, each of the farther two would otherwise take the shared part back
-        // once more (a wedge is never deeper than its contacts, so the elastic balance never
-        // pulls; physics.md, section 7).
-        let wedge = w.wedge[a];
-        let (mut wedge_force, mut shared_normal_force) = (Vec3A::ZERO, 0.0f32);
-        if let Some(point) = wedge {
-            let depth = point.length();
-            let wedge_normal = point / depth;
-            // The wedge's depth changes with the centre's motion alone (the sphere's spin moves no
-            // point of the wedge).
-            let n = normal_force(table, radius - depth, (v - surface).dot(wedge_normal), mass, r_eff);
+        let mut wedge_force = Vec3A::ZERO;
+        if let Some((wedge_normal, n)) = shared {
             wedge_force = wedge_normal * n.force;
-            shared_normal_force = n.force;
             summary.wall_damping -= n.damping_power * dt;
             summary.elastic_energy -= n.elastic_energy;
         }
-        if touching {
-            let overlap = -gap;
+        if let Some(n) = law {
             let rolling_inertia = || sphere_inertia(mass, radius) + mass * radius * radius;
             result = resolve_contact(
                 table,
                 normal,
-                overlap,
+                &n,
                 contact_velocity,
                 omega - Vec3A::from(prim.angular_velocity),
                 radius,
                 mass,
                 r_eff,
                 rolling_inertia,
-                shared_normal_force,
-                Vec3A::from(history.tangential_spring),
-                Vec3A::from(history.rolling_torque),
+                pressing,
+                fold_pressing[fold] - pressing,
+                Vec3A::from(springs.tangential_spring),
+                Vec3A::from(springs.rolling_torque),
                 dt,
                 1.0,
                 &mut summary.wall_damping,
                 &mut summary.wall_sliding,
                 &mut summary.elastic_energy,
             );
-            let ratio = overlap / radius;
+            let ratio = -gap / radius;
             if ratio > summary.max_overlap_ratio {
                 summary.max_overlap_ratio = ratio;
                 summary.max_overlap_partner = WALL_PARTNER | cand.primitive;
@@ -752,9 +804,10 @@ fn resolve_wall_contacts(
             );
         *force += total;
         *torque += result.torque;
+        let touching = law.is_some();
         // An impact: touching now, and not touching (or not in contact at all) before; a contact
         // that begins inside a nearer one's wedge (crossing a shallow fold) continues that one.
-        let was_touching = wedge.is_some() || (history_of[a] != usize::MAX && history.flags & WALL_TOUCHING != 0);
+        let was_touching = shared.is_some() || (history_of[a] != usize::MAX && history.flags & WALL_TOUCHING != 0);
         // A touching contact of a wet pair without a bridge of its own has its meniscus elsewhere
         // while it defers to a nearer one, and keeps it there once the two have changed places.
         let meniscus_elsewhere = touching
@@ -890,16 +943,18 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
                 let lever_j = sphere_inertia(mass_j, pj.w) + mass_j * pj.w * pj.w;
                 lever_i * lever_j / (lever_i + lever_j)
             };
+            let n = normal_force(table, overlap, contact_velocity.dot(normal), m_eff, r_eff);
             result = resolve_contact(
                 table,
                 normal,
-                overlap,
+                &n,
                 contact_velocity,
                 omega - omega_j,
                 radius,
                 m_eff,
                 r_eff,
                 rolling_inertia,
+                n.force,
                 0.0,
                 Vec3A::from(history.tangential_spring),
                 Vec3A::from(history.rolling_torque),
