@@ -11,54 +11,17 @@ mod support;
 
 use glam::Vec3;
 use granflow::stepper::Stepper;
-use serde_json::Value;
 use support::*;
 
 const RADIUS: f32 = 0.005;
 const FRICTION: f64 = 0.3;
 const ROLLING: f64 = 0.1;
 const G: f64 = 9.81;
-const STIFFNESS: f64 = 1e5;
 /// η_r of the materials here, the case format's default.
 const DEFAULT_ROLLING_DAMPING: f64 = 0.3;
 
-const YOUNGS: f64 = 1e8;
-
 fn mass() -> f64 {
     2500.0 * 4.0 / 3.0 * std::f64::consts::PI * (RADIUS as f64).powi(3)
-}
-
-/// The normal law of a test's material (e = 0.5, μ, μ_r as above).
-#[derive(Clone, Copy, Debug)]
-enum Law {
-    /// k_n = `STIFFNESS`.
-    Linear,
-    /// E = `YOUNGS`, ν = 0.3, against a wall of the same material: E* = E / (2 (1 - ν²)).
-    Hertz,
-}
-
-const LAWS: [Law; 2] = [Law::Linear, Law::Hertz];
-
-impl Law {
-    fn material(self) -> Value {
-        match self {
-            Law::Linear => linear_material(STIFFNESS, 0.5, FRICTION, ROLLING),
-            Law::Hertz => hertz_material(YOUNGS, 0.5, FRICTION, ROLLING),
-        }
-    }
-
-    /// The overlap that carries a normal force `force` on the floor, and the tangent stiffness
-    /// S_n there: F / k_n and k_n, or (3 F / (4 E* sqrt(R)))^(2/3) and 2 E* sqrt(R δ).
-    fn resting(self, force: f64) -> (f64, f64) {
-        match self {
-            Law::Linear => (force / STIFFNESS, STIFFNESS),
-            Law::Hertz => {
-                let (e_star, r) = (YOUNGS / (2.0 * (1.0 - 0.3f64.powi(2))), RADIUS as f64);
-                let overlap = (3.0 * force / (4.0 * e_star * r.sqrt())).powf(2.0 / 3.0);
-                (overlap, 2.0 * e_star * (r * overlap).sqrt())
-            }
-        }
-    }
 }
 
 /// Acceleration down a slope of α degrees, by least squares on v(t) over [0.05, 0.2] s, and the
@@ -66,8 +29,8 @@ impl Law {
 fn slope(law: Law, alpha_deg: f64) -> (f64, f64) {
     let a = alpha_deg.to_radians();
     let gravity = [G * a.sin(), 0.0, -G * a.cos()];
-    let world = world(&base_case(law.material(), gravity, floor_plane(), 0.02));
-    let settled = RADIUS as f64 - law.resting(mass() * G * a.cos()).0;
+    let world = world(&base_case(law.material(0.5, FRICTION, ROLLING), gravity, floor_plane(), 0.02));
+    let settled = RADIUS as f64 - law.resting(mass() * G * a.cos(), RADIUS as f64).0;
     let mut s = stepper(&world, &[sphere(Vec3::new(0.0, 0.0, settled as f32), RADIUS, Vec3::ZERO)], 1);
     let dt = world.timing.dt;
     let (mut t, mut sums) = (0.0, [0.0f64; 5]);
@@ -145,8 +108,8 @@ fn rolling_sphere_stops_at_the_predicted_distance() {
 
 fn stops_at_the_predicted_distance(law: Law) {
     let v0 = 0.2f32;
-    let world = world(&base_case(law.material(), [0.0, 0.0, -G], floor_plane(), 0.02));
-    let (resting_overlap, resting_stiffness) = law.resting(mass() * G);
+    let world = world(&base_case(law.material(0.5, FRICTION, ROLLING), [0.0, 0.0, -G], floor_plane(), 0.02));
+    let (resting_overlap, resting_stiffness) = law.resting(mass() * G, RADIUS as f64);
     let settled = RADIUS as f64 - resting_overlap;
     let mut s = stepper(&world, &[sphere(Vec3::new(0.0, 0.0, settled as f32), RADIUS, Vec3::new(v0, 0.0, 0.0))], 1);
     // Rolling without slip from the start: ω_y = v / R.

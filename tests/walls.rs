@@ -18,25 +18,6 @@ use support::*;
 
 const RADIUS: f32 = 0.005;
 
-/// The normal laws the wall tests run with: linear, k_n = 10⁵ N/m, and Hertz, E = 10⁸ Pa, ν = 0.3
-/// (at 3 % of r a tangent stiffness of 9.5×10⁴ N/m, the linear one's scale).
-#[derive(Clone, Copy, Debug)]
-enum Law {
-    Linear,
-    Hertz,
-}
-
-const LAWS: [Law; 2] = [Law::Linear, Law::Hertz];
-
-impl Law {
-    fn material(self, restitution: f64, friction: f64, rolling: f64) -> serde_json::Value {
-        match self {
-            Law::Linear => linear_material(1e5, restitution, friction, rolling),
-            Law::Hertz => hertz_material(1e8, restitution, friction, rolling),
-        }
-    }
-}
-
 /// Force and torque on a sphere pressed 3 % of its radius into the floor (z = 0) at (x, y), moving
 /// at `velocity`, and the wall contacts it holds.
 fn pressed(law: Law, walls: serde_json::Value, x: f32, y: f32, velocity: Vec3) -> (Vec3, Vec3, usize) {

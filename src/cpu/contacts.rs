@@ -698,16 +698,18 @@ fn resolve_wall_contacts(
     let Body { v, omega, radius, mass, material, .. } = *body;
     let dt = inp.params.dt;
     let WallScratch { candidates, old: old_wall, accepted, history_of, keep, forms, wedge, .. } = w;
+    // The kept contacts, by index into `accepted`, with their primitive and parameters.
+    let kept_contacts = || {
+        accepted[..n_accepted].iter().enumerate().filter(|&(a, _)| keep[a]).map(|(a, &k)| {
+            let cand = candidates[k];
+            let prim = &inp.primitives[cand.primitive as usize];
+            (a, cand, prim, inp.wall_params(material, prim))
+        })
+    };
     let mut normals = [WallNormal::default(); MAX_WALL_CANDIDATES];
     // The pressing of each fold's contacts together, at its nearest contact's index.
     let mut fold_pressing = [0.0f32; MAX_WALL_CANDIDATES];
-    for (a, &k) in accepted[..n_accepted].iter().enumerate() {
-        if !keep[a] {
-            continue;
-        }
-        let cand = candidates[k];
-        let prim = &inp.primitives[cand.primitive as usize];
-        let table = inp.wall_params(material, prim);
+    for (a, cand, prim, table) in kept_contacts() {
         let distance = cand.distance2.sqrt();
         let normal = cand.offset / distance;
         let gap = distance - radius;
@@ -728,13 +730,7 @@ fn resolve_wall_contacts(
         normals[a] = WallNormal { normal, gap, contact_velocity, r_eff, law, wedge: shared, pressing, fold };
     }
     let mut kept = 0usize;
-    for (a, &k) in accepted[..n_accepted].iter().enumerate() {
-        if !keep[a] {
-            continue;
-        }
-        let cand = candidates[k];
-        let prim = &inp.primitives[cand.primitive as usize];
-        let table = inp.wall_params(material, prim);
+    for (a, cand, prim, table) in kept_contacts() {
         let WallNormal { normal, gap, contact_velocity, r_eff, law, wedge: shared, pressing, fold } = normals[a];
         let history = if history_of[a] == usize::MAX { WallContactSlot::default() } else { old_wall[history_of[a]] };
         // A contact that begins inside a nearer one's wedge continues that one's springs.

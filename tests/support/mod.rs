@@ -21,6 +21,43 @@ pub fn hertz_material(youngs: f64, restitution: f64, friction: f64, rolling: f64
            "restitution": restitution, "friction": friction, "rolling_friction": rolling})
 }
 
+/// The normal laws the tests run with: linear, k_n = `LAW_STIFFNESS`, and Hertz, E = `LAW_YOUNGS`,
+/// ν = 0.3 (for a 5 mm sphere at 3 % of r a tangent stiffness of 9.5×10⁴ N/m, the linear one's
+/// scale).
+#[derive(Clone, Copy, Debug)]
+pub enum Law {
+    Linear,
+    Hertz,
+}
+
+pub const LAWS: [Law; 2] = [Law::Linear, Law::Hertz];
+pub const LAW_STIFFNESS: f64 = 1e5;
+pub const LAW_YOUNGS: f64 = 1e8;
+
+impl Law {
+    /// A material of density 2500 kg/m³ with this law.
+    pub fn material(self, restitution: f64, friction: f64, rolling: f64) -> Value {
+        match self {
+            Law::Linear => linear_material(LAW_STIFFNESS, restitution, friction, rolling),
+            Law::Hertz => hertz_material(LAW_YOUNGS, restitution, friction, rolling),
+        }
+    }
+
+    /// The overlap of a sphere of `radius` on a wall of the same material that carries a normal
+    /// force `force`, and the tangent stiffness S_n there: F / k_n and k_n, or
+    /// (3 F / (4 E* sqrt(r)))^(2/3) and 2 E* sqrt(r δ) with E* = E / (2 (1 - ν²)).
+    pub fn resting(self, force: f64, radius: f64) -> (f64, f64) {
+        match self {
+            Law::Linear => (force / LAW_STIFFNESS, LAW_STIFFNESS),
+            Law::Hertz => {
+                let e_star = LAW_YOUNGS / (2.0 * (1.0 - 0.3f64.powi(2)));
+                let overlap = (3.0 * force / (4.0 * e_star * radius.sqrt())).powf(2.0 / 3.0);
+                (overlap, 2.0 * e_star * (radius * overlap).sqrt())
+            }
+        }
+    }
+}
+
 /// A case with one particle material `m` and one wall material `w` (same values), no fill.
 pub fn base_case(material: Value, gravity: [f64; 3], walls: Value, time_step_fraction: f64) -> Value {
     json!({
