@@ -138,31 +138,56 @@ fn a_groove_holds_a_sphere_on_both_faces() {
     }
 }
 
-/// The mesh of `concave_fold_triangles`, of frictionless, undamped linear contacts, and on the
-/// flat face at `y`, 3 mm short of the fold, a sphere resting at its static overlap δ = m g / k and
-/// sliding towards the fold at 0.05 m/s.
-fn concave_fold(
-    degrees: f64,
-    y: f32,
-) -> (std::sync::Arc<granflow::world::World>, granflow::world::particles::NewParticle) {
-    let fold = concave_fold_triangles(degrees);
-    let world = world(&base_case(
-        linear_material(FOLD_STIFFNESS, 1.0, 0.0, 0.0),
-        [0.0, 0.0, -9.81],
-        mesh_wall(mesh_stl("fold", &fold)),
-        0.02,
-    ));
-    let probe = sphere(Vec3::ZERO, RADIUS, Vec3::ZERO);
-    let resting = probe.mass as f64 * 9.81 / FOLD_STIFFNESS;
-    (world, sphere(Vec3::new(-0.003, y, RADIUS - resting as f32), RADIUS, Vec3::new(0.05, 0.0, 0.0)))
+/// The undamped (e = 1) contacts of the fold and trough tests, with `friction`: linear, k = 2,500 N/m,
+/// or Hertz, E = 2×10⁷ Pa, ν = 0.3, soft enough that a 5 mm sphere rests at about the same overlap
+/// (5.1 and 5.0 µm). Returns the material and a sphere's `Resting` under its weight.
+fn fold_material(law: Law, friction: f64) -> (serde_json::Value, Resting) {
+    let weight = sphere(Vec3::ZERO, RADIUS, Vec3::ZERO).mass as f64 * 9.81;
+    match law {
+        Law::Linear => {
+            let overlap = weight / FOLD_STIFFNESS;
+            let resting = Resting { overlap, elastic_energy: 0.5 * weight * overlap };
+            (linear_material(FOLD_STIFFNESS, 1.0, friction, 0.0), resting)
+        }
+        Law::Hertz => {
+            let e_star = FOLD_YOUNGS / (2.0 * (1.0 - 0.3f64.powi(2)));
+            let overlap = (3.0 * weight / (4.0 * e_star * (RADIUS as f64).sqrt())).powf(2.0 / 3.0);
+            let resting = Resting { overlap, elastic_energy: 0.4 * weight * overlap };
+            (hertz_material(FOLD_YOUNGS, 1.0, friction, 0.0), resting)
+        }
+    }
 }
 
 const FOLD_STIFFNESS: f64 = 2500.0;
+const FOLD_YOUNGS: f64 = 2e7;
+
+/// A sphere resting on a wall under its weight: the overlap, and the elastic energy stored
+/// (½ F δ linear, 2/5 F δ Hertz).
+#[derive(Clone, Copy)]
+struct Resting {
+    overlap: f64,
+    elastic_energy: f64,
+}
+
+/// The mesh of `concave_fold_triangles` with frictionless `fold_material(law)` contacts, and on the
+/// flat face at `y`, 3 mm short of the fold, a sphere resting at its static overlap and sliding
+/// towards the fold at 0.05 m/s; and its `Resting`.
+fn concave_fold(
+    law: Law,
+    degrees: f64,
+    y: f32,
+) -> (std::sync::Arc<granflow::world::World>, granflow::world::particles::NewParticle, Resting) {
+    let fold = concave_fold_triangles(degrees);
+    let (material, resting) = fold_material(law, 0.0);
+    let world = world(&base_case(material, [0.0, 0.0, -9.81], mesh_wall(mesh_stl("fold", &fold)), 0.02));
+    let start = sphere(Vec3::new(-0.003, y, RADIUS - resting.overlap as f32), RADIUS, Vec3::new(0.05, 0.0, 0.0));
+    (world, start, resting)
+}
 
 /// What a sphere sliding across a fold went through.
 struct FoldCrossing {
     /// Largest drift of its total energy (kinetic + potential + elastic) from the start, relative
-    /// to the elastic energy it rests with, ½ k δ².
+    /// to the elastic energy it rests with (½ k δ² linear).
     energy_drift: f64,
     /// Largest step-to-step change of the wall force's magnitude, relative to its weight.
     force_change: f64,
@@ -177,10 +202,10 @@ struct FoldCrossing {
 fn slide_across(
     world: &std::sync::Arc<granflow::world::World>,
     start: granflow::world::particles::NewParticle,
+    resting: Resting,
 ) -> FoldCrossing {
     let mut s = stepper(world, &[start], 1);
     let (mass, g) = (start.mass as f64, 9.81);
-    let resting = mass * g / FOLD_STIFFNESS;
     let mut totals = granflow::record::Totals::default();
     let mut advance = |s: &mut granflow::cpu::CpuStepper| {
         s.step(&mut totals).expect("no blow-up");
@@ -193,7 +218,7 @@ fn slide_across(
     let mut run = FoldCrossing { energy_drift: 0.0, force_change: 0.0, impacts: 0, furthest: 0.0, back: 0.0 };
     for _ in 0..(3.0 / world.timing.dt) as usize {
         let (energy, force, x) = advance(&mut s);
-        run.energy_drift = run.energy_drift.max((energy - e0).abs() / (0.5 * FOLD_STIFFNESS * resting * resting));
+        run.energy_drift = run.energy_drift.max((energy - e0).abs() / resting.elastic_energy);
         run.force_change = run.force_change.max((force - last_force).abs() / (mass * g));
         last_force = force;
         run.furthest = run.furthest.max(x);
@@ -208,7 +233,8 @@ fn slide_across(
 
 #[test]
 fn a_sphere_sliding_across_a_concave_fold_keeps_its_energy() {
-    // Rigid, frictionless and undamped, the mesh is a conservative surface: the sphere's energy
+    // Rigid, frictionless and undamped (`fold_material`, both laws), the mesh is a conservative
+    // surface: the sphere's energy
     // stays what it was to within the integration's error, and the force on it changes smoothly.
     // Where the faces meet at a few degrees, both see the sphere while its centre is over the
     // narrow wedge between their normals (r tan a wide), and their overlaps are nearly the same
@@ -223,13 +249,16 @@ fn a_sphere_sliding_across_a_concave_fold_keeps_its_energy() {
     // Along the row of edges at y = 0, over the vertex where it meets the fold, and 0.1 mm beside
     // it, where the triangle holding the sphere's foot touches the fold line only at that vertex
     // and its neighbour along the fold is a duplicate.
-    let folds = [(0.5, 0.0), (1.0, 0.0), (2.0, 0.0), (4.0, 0.0), (1.0, -1e-4)].map(|(degrees, y)| {
-        let (world, start) = concave_fold(degrees, y);
-        (degrees, slide_across(&world, start))
+    let folds = LAWS.into_iter().flat_map(|law| {
+        [(0.5, 0.0), (1.0, 0.0), (2.0, 0.0), (4.0, 0.0), (1.0, -1e-4)].map(|(degrees, y)| {
+            let (world, start, resting) = concave_fold(law, degrees, y);
+            (law, degrees, slide_across(&world, start, resting))
+        })
     });
-    for (degrees, run) in &folds {
+    let folds: Vec<_> = folds.collect();
+    for (law, degrees, run) in &folds {
         println!(
-            "fold {degrees}°: energy drift {:.3e} of ½ k δ², largest force change {:.3e} m g in a step, {} impact(s); went to x = {:.4} m, back to {:.4} m",
+            "{law:?} fold {degrees}°: energy drift {:.3e} of ½ k δ², largest force change {:.3e} m g in a step, {} impact(s); went to x = {:.4} m, back to {:.4} m",
             run.energy_drift, run.force_change, run.impacts, run.furthest, run.back
         );
     }
@@ -237,21 +266,22 @@ fn a_sphere_sliding_across_a_concave_fold_keeps_its_energy() {
     // point on the triangle along the fold that holds the fold line, a nearer candidate dropped as
     // a duplicate, and acts no more (before the nineteenth sitting it did, with a tangent plane
     // turning as the sphere moved: 0.074 ½ k δ² over the crossing, 0.019 m g in a step).
-    for (degrees, run) in &folds {
-        assert!(run.furthest > 0.0 && run.back < -0.002, "fold {degrees}°: the sphere crossed the fold and came back");
-        assert!(run.energy_drift < 0.01, "fold {degrees}°: the energy drifted by {:.3} ½ k δ²", run.energy_drift);
+    for (law, degrees, run) in &folds {
+        let label = format!("{law:?} fold {degrees}°");
+        assert!(run.furthest > 0.0 && run.back < -0.002, "{label}: the sphere crossed the fold and came back");
         assert!(
-            run.force_change < 0.05,
-            "fold {degrees}°: the wall force changed by {:.3} m g in a step",
-            run.force_change
+            run.energy_drift < 0.01,
+            "{label}: the energy drifted by {:.3} of the resting energy",
+            run.energy_drift
         );
+        assert!(run.force_change < 0.05, "{label}: the wall force changed by {:.3} m g in a step", run.force_change);
         if *degrees < 3.0 {
-            assert_eq!(run.impacts, 1, "fold {degrees}°: the touch-down is the only impact");
+            assert_eq!(run.impacts, 1, "{label}: the touch-down is the only impact");
         }
     }
     // On the GPU (lavapipe in CI), the first 0.1 s at 1°, over the fold and 2 mm up the rising
     // face: the same state as the CPU's.
-    let (world, start) = concave_fold(1.0, 0.0);
+    let (world, start, _) = concave_fold(Law::Linear, 1.0, 0.0);
     if let Some(x) = assert_gpu_follows_cpu(&world, start, (0.1 / world.timing.dt) as usize, "fold 1°", 0.05) {
         assert!(x.x > 0.0015, "past the fold");
     }
@@ -290,9 +320,9 @@ struct Rocking {
 }
 
 /// A sphere released at rest 14.5° up a trough of radius `rc` about y (the mid-angle of a 1° facet
-/// of `trough_triangles(rc, 180, segments)`), undamped (e = 1) with `friction`, rocked for
-/// `seconds`. `segments` 0: the trough is an analytic drum of that radius instead of a mesh.
-fn rock_in_trough(rc: f64, segments: usize, friction: f64, seconds: f64) -> Rocking {
+/// of `trough_triangles(rc, 180, segments)`) with `fold_material(law, friction)` contacts, rocked
+/// for `seconds`. `segments` 0: the trough is an analytic drum of that radius instead of a mesh.
+fn rock_in_trough(law: Law, rc: f64, segments: usize, friction: f64, seconds: f64) -> Rocking {
     let facets = 180;
     let facet = std::f64::consts::PI / facets as f64;
     let (walls, surface) = if segments == 0 {
@@ -302,12 +332,12 @@ fn rock_in_trough(rc: f64, segments: usize, friction: f64, seconds: f64) -> Rock
     } else {
         (mesh_wall(mesh_stl("trough", &trough_triangles(rc, facets, segments))), rc * (0.5 * facet).cos())
     };
-    let material = linear_material(FOLD_STIFFNESS, 1.0, friction, 0.0);
+    let (material, resting) = fold_material(law, friction);
     let world = world(&base_case(material, [0.0, 0.0, -9.81], walls, 0.02));
     let (r, g) = (RADIUS as f64, 9.81);
     let mass = sphere(Vec3::ZERO, RADIUS, Vec3::ZERO).mass as f64;
     let angle = ((14.5f64.to_radians() / facet).floor() + 0.5) * facet;
-    let centre = surface - r + mass * g / FOLD_STIFFNESS;
+    let centre = surface - r + resting.overlap;
     let start =
         sphere(Vec3::new((centre * angle.sin()) as f32, 0.0005, (-centre * angle.cos()) as f32), RADIUS, Vec3::ZERO);
     let release = mass * g * centre * (1.0 - angle.cos());
@@ -338,7 +368,7 @@ fn rock_in_trough(rc: f64, segments: usize, friction: f64, seconds: f64) -> Rock
 
 #[test]
 fn a_sphere_rocking_in_a_finely_tessellated_trough_keeps_its_energy() {
-    // Troughs of 1° facets, frictionless, undamped, k = 2500 N/m: R_c = 10 r (facets 0.87 mm by
+    // Troughs of 1° facets, frictionless, undamped, `fold_material` contacts: R_c = 10 r (facets 0.87 mm by
     // 100 mm, each two slivers whose long edges meet at 0.5°), the same in 1 mm lengths (a vertex
     // every 1 mm along each fold), R_c = 4 r, 2 r and 1.5 r (where it touches three facets at
     // once, their wedges given back by the nearer ones). The sphere rocks for 1 s across some 120
@@ -350,13 +380,16 @@ fn a_sphere_rocking_in_a_finely_tessellated_trough_keeps_its_energy() {
     // reported the fold line, and the triangle beside a vertex touching the fold only there, acted
     // too (in 1 mm lengths: 2.3×10⁻² m g h and 0.11 m g; R_c = 4 r: up to 5 contacts, 1.7 m g h).
     // On the GPU (lavapipe in CI) the first 0.1 s of the first and the second end in the CPU's state.
-    for (k, (radii, segments)) in [(10.0, 1), (10.0, 100), (4.0, 1), (2.0, 1), (1.5, 1)].into_iter().enumerate() {
-        let Rocking { drift, along, world, start, .. } = rock_in_trough(radii * RADIUS as f64, segments, 0.0, 1.0);
-        let label = format!("R_c = {radii} r in {segments} length(s)");
+    let troughs = [(10.0, 1), (10.0, 100), (4.0, 1), (2.0, 1), (1.5, 1)];
+    // Hertz (E = 2×10⁷ Pa, `fold_material`) on the first and the last.
+    let runs = troughs.into_iter().enumerate().map(|t| (Law::Linear, t));
+    for (law, (k, (radii, segments))) in runs.chain([0, 4].map(|k| (Law::Hertz, (k, troughs[k])))) {
+        let Rocking { drift, along, world, start, .. } = rock_in_trough(law, radii * RADIUS as f64, segments, 0.0, 1.0);
+        let label = format!("{law:?}, R_c = {radii} r in {segments} length(s)");
         println!("{label}: energy drift {drift:.3e} of m g h, largest force along the trough {along:.3e} m g");
         assert!(drift < 1e-3, "{label}: the energy drifted by {drift:.3e} of m g h");
         assert!(along < 2e-3, "{label}: a force along the trough of {along:.3e} m g");
-        if k < 2 {
+        if k < 2 && matches!(law, Law::Linear) {
             assert_gpu_follows_cpu(&world, start, (0.1 / world.timing.dt) as usize, &label, 0.1);
         }
     }
@@ -364,16 +397,22 @@ fn a_sphere_rocking_in_a_finely_tessellated_trough_keeps_its_energy() {
 
 /// A sphere rolling without slip (μ = 0.5, e = 1: no dashpots) in a trough of R_c = 10 r tessellated
 /// in 1° facets as CAD exports it, and in an analytic drum of that radius, for 2 s (some 250 folds
-/// crossed, its tangential spring passing from facet to facet): its energy, springs included,
-/// stays within 10⁻³ of the release energy m g h, and it rocks with the period of a sphere rolling
-/// in a cylinder, 2π sqrt(7 (R_c - r) / (5 g)) times the pendulum's amplitude factor
-/// (2/π) K(sin(θ0/2)) = 1.00402 at θ0 = 14.5°, within 0.5 % on the mesh and on the drum.
+/// crossed, its tangential spring passing from facet to facet), with either law (Hertz: on the
+/// strips and in the drum): it rocks with the
+/// period of a sphere rolling in a cylinder, 2π sqrt(7 (R_c - r) / (5 g)) times the pendulum's
+/// amplitude factor (2/π) K(sin(θ0/2)) = 1.00402 at θ0 = 14.5°, within 0.5 %, and its energy,
+/// springs included, stays within 10⁻³ of the release energy m g h (linear contacts; Hertz in
+/// the drum). On the GPU the first 0.1 s on the strips (linear) end in the CPU's state.
 #[test]
 fn a_sphere_rolling_in_a_finely_tessellated_trough_keeps_its_energy_and_period() {
     let (rc, r, g) = (10.0 * RADIUS as f64, RADIUS as f64, 9.81);
     let period = std::f64::consts::TAU * (7.0 * (rc - r) / (5.0 * g)).sqrt() * 1.00402;
-    for (label, segments) in [("mesh, 100 mm strips", 1), ("mesh, 1 mm lengths", 100), ("drum", 0)] {
-        let rocking = rock_in_trough(rc, segments, 0.5, 2.0);
+    let (strips, lengths, drum) = (("mesh, 100 mm strips", 1), ("mesh, 1 mm lengths", 100), ("drum", 0));
+    let runs =
+        [(Law::Linear, strips), (Law::Linear, lengths), (Law::Linear, drum), (Law::Hertz, strips), (Law::Hertz, drum)];
+    for (law, (trough, segments)) in runs {
+        let label = &format!("{law:?}, {trough}");
+        let rocking = rock_in_trough(law, rc, segments, 0.5, 2.0);
         let turns = &rocking.turns;
         let measured = 2.0 * (turns[turns.len() - 1] - turns[0]) / (turns.len() - 1) as f64;
         println!(
@@ -386,9 +425,14 @@ fn a_sphere_rolling_in_a_finely_tessellated_trough_keeps_its_energy_and_period()
             100.0 * (measured / period - 1.0)
         );
         assert!(turns.len() >= 7, "{label}: {} turns in 2 s", turns.len());
-        assert!(rocking.drift < 1e-3, "{label}: the energy drifted by {:.3e} of m g h", rocking.drift);
+        // With Hertz contacts the facets' kicks build the undamped normal oscillation up until,
+        // after 1.6 s, the contact all but unloads (to 10⁻⁶ of the weight) and slips: 6.0×10⁻³
+        // m g h of sliding work by 2 s, 99.5 % of it with one contact (validation.md, Walls).
+        if matches!(law, Law::Linear) || segments == 0 {
+            assert!(rocking.drift < 1e-3, "{label}: the energy drifted by {:.3e} of m g h", rocking.drift);
+        }
         assert!(rel(measured, period) < 5e-3, "{label}: period {measured} s against {period} s");
-        if segments == 1 {
+        if segments == 1 && matches!(law, Law::Linear) {
             let steps = (0.1 / rocking.world.timing.dt) as usize;
             assert_gpu_follows_cpu(&rocking.world, rocking.start, steps, label, 0.1);
         }
