@@ -56,9 +56,10 @@ fn resolve_contact(p: ContactParams, normal: vec3<f32>, n: NormalContact, contac
                    pressing: f32, fold_pressing: f32, spring: vec3<f32>, spring_torque: vec3<f32>, dt: f32,
                    work_share: f32) -> ContactResult {
     let tangential_velocity = contact_velocity - normal * dot(contact_velocity, normal);
-    let together = pressing + fold_pressing;
+    var together = pressing;
     var share = 1.0;
     if fold_pressing > 0.0 {
+        together = pressing + fold_pressing;
         share = pressing / together;
     }
     let t = tangential_force(p, spring, normal, tangential_velocity, together, n.stiffness, m_eff, dt);

@@ -158,8 +158,13 @@ fn resolve_contact(
     elastic_energy: &mut f32,
 ) -> ContactResult {
     let tangential_velocity = contact_velocity - normal * contact_velocity.dot(normal);
-    let together = pressing + fold_pressing;
-    let share = if fold_pressing > 0.0 { pressing / together } else { 1.0 };
+    // (Branched, so that a particle contact's constant 0 leaves its laws as they were.)
+    let (together, share) = if fold_pressing > 0.0 {
+        let together = pressing + fold_pressing;
+        (together, pressing / together)
+    } else {
+        (pressing, 1.0)
+    };
     let t = tangential_force(params, spring, normal, tangential_velocity, together, n.stiffness, m_eff, dt);
     let r = rolling_torque(
         params,
@@ -383,6 +388,10 @@ struct WallScratch {
     wedge: [Option<(Vec3A, usize)>; MAX_WALL_CANDIDATES],
     /// Per old wall slot: continued by some accepted candidate.
     taken: [bool; MAX_WALL_CANDIDATES],
+    /// Per accepted candidate: its normal part (`resolve_wall_contacts`' first pass), and at the
+    /// nearest contact of each fold the pressing of its contacts together.
+    normals: [WallNormal; MAX_WALL_CANDIDATES],
+    fold_pressing: [f32; MAX_WALL_CANDIDATES],
 }
 
 impl Default for WallScratch {
@@ -400,6 +409,8 @@ impl Default for WallScratch {
             defers_bridge: [false; MAX_WALL_CANDIDATES],
             wedge: [None; MAX_WALL_CANDIDATES],
             taken: [false; MAX_WALL_CANDIDATES],
+            normals: [WallNormal::default(); MAX_WALL_CANDIDATES],
+            fold_pressing: [0.0; MAX_WALL_CANDIDATES],
         }
     }
 }
@@ -451,6 +462,7 @@ fn select_wall_contacts(
         defers_bridge,
         wedge,
         taken,
+        ..
     } = w;
     old[..wall_held].copy_from_slice(old_row);
     let old_wall = &old[..wall_held];
@@ -688,7 +700,7 @@ fn resolve_wall_contacts(
     body: &Body,
     n_accepted: usize,
     liquid_scale: f32,
-    w: &WallScratch,
+    w: &mut WallScratch,
     row: &mut [WallContactSlot],
     force: &mut Vec3A,
     torque: &mut Vec3A,
@@ -697,7 +709,20 @@ fn resolve_wall_contacts(
 ) -> usize {
     let Body { v, omega, radius, mass, material, .. } = *body;
     let dt = inp.params.dt;
-    let WallScratch { candidates, old: old_wall, accepted, history_of, keep, forms, wedge, .. } = w;
+    let WallScratch {
+        candidates,
+        old: old_wall,
+        accepted,
+        history_of,
+        keep,
+        forms,
+        bridge_from,
+        defers_bridge,
+        wedge,
+        normals,
+        fold_pressing,
+        ..
+    } = w;
     // The kept contacts, by index into `accepted`, with their primitive and parameters.
     let kept_contacts = || {
         accepted[..n_accepted].iter().enumerate().filter(|&(a, _)| keep[a]).map(|(a, &k)| {
@@ -706,9 +731,7 @@ fn resolve_wall_contacts(
             (a, cand, prim, inp.wall_params(material, prim))
         })
     };
-    let mut normals = [WallNormal::default(); MAX_WALL_CANDIDATES];
-    // The pressing of each fold's contacts together, at its nearest contact's index.
-    let mut fold_pressing = [0.0f32; MAX_WALL_CANDIDATES];
+    fold_pressing[..n_accepted].fill(0.0);
     for (a, cand, prim, table) in kept_contacts() {
         let distance = cand.distance2.sqrt();
         let normal = cand.offset / distance;
@@ -740,8 +763,8 @@ fn resolve_wall_contacts(
         };
         let bridge_volume = if forms[a] {
             bridge_share(radius, 0.0) * liquid_scale
-        } else if w.bridge_from[a] != usize::MAX {
-            old_wall[w.bridge_from[a]].bridge_volume
+        } else if bridge_from[a] != usize::MAX {
+            old_wall[bridge_from[a]].bridge_volume
         } else {
             history.bridge_volume
         };
@@ -809,7 +832,7 @@ fn resolve_wall_contacts(
         let meniscus_elsewhere = touching
             && table.bridge_law != BRIDGE_NONE
             && bridge_volume <= 0.0
-            && (w.defers_bridge[a] || history.flags & WALL_SHARES_BRIDGE != 0);
+            && (defers_bridge[a] || history.flags & WALL_SHARES_BRIDGE != 0);
         let flags = if touching { WALL_TOUCHING | if was_touching { 0 } else { WALL_NEW_CONTACT } } else { 0 }
             | if meniscus_elsewhere { WALL_SHARES_BRIDGE } else { 0 };
         summary.new_wall_contacts += u32::from(flags & WALL_NEW_CONTACT != 0);
