@@ -71,9 +71,9 @@ fn resolve_contact(p: ContactParams, normal: vec3<f32>, n: NormalContact, contac
         cross(normal * radius, friction) + r.torque * share,
         t.spring,
         r.spring_torque,
-        work_share * (n.damping_power * dt + share * (t.damping_work + r.damping_work)),
-        work_share * (share * (t.sliding_work + r.plastic_work)),
-        work_share * (n.elastic_energy + share * (t.elastic_energy + r.elastic_energy)),
+        work_share * (n.damping_power * dt + share * t.damping_work + share * r.damping_work),
+        work_share * (share * t.sliding_work + share * r.plastic_work),
+        work_share * (n.elastic_energy + share * t.elastic_energy + share * r.elastic_energy),
     );
 }
 

@@ -177,9 +177,10 @@ fn resolve_contact(
         rolling_inertia,
         dt,
     );
-    *damping_work += work_share * (n.damping_power * dt + share * (t.damping_work + r.damping_work));
-    *sliding_work += work_share * (share * (t.sliding_work + r.plastic_work));
-    *elastic_energy += work_share * (n.elastic_energy + share * (t.elastic_energy + r.elastic_energy));
+    // Each term scaled on its own: with share 1 the sums round as without it.
+    *damping_work += work_share * (n.damping_power * dt + share * t.damping_work + share * r.damping_work);
+    *sliding_work += work_share * (share * t.sliding_work + share * r.plastic_work);
+    *elastic_energy += work_share * (n.elastic_energy + share * t.elastic_energy + share * r.elastic_energy);
     let friction = t.force * share;
     ContactResult {
         force: friction - normal * n.force,
