@@ -117,7 +117,8 @@ fn closest_point_on_cylinder(p: vec3<f32>, a: vec3<f32>, b: vec3<f32>, radius: f
         edge = FEATURE_INNER_EDGE;
     }
     if in_span {
-        return CylinderPoint(on_axis + radial * (radius / distance), face, true);
+        // From p, not from the axis (the CPU's closest_point_on_cylinder says why).
+        return CylinderPoint(p + radial * ((radius - distance) / distance), face, true);
     }
     return CylinderPoint(end + radial * (radius / distance), edge, true);
 }

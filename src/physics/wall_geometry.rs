@@ -103,8 +103,13 @@ pub fn closest_point_on_cylinder(p: Vec3A, a: Vec3A, b: Vec3A, radius: f32, insi
         return None;
     }
     let (face, edge) = if within { (FEATURE_INNER_FACE, FEATURE_INNER_EDGE) } else { (FEATURE_FACE, FEATURE_EDGE) };
-    let (centre, feature) = if in_span { (on_axis, face) } else { (end, edge) };
-    Some(ClosestPoint { point: centre + radial * (radius / distance), feature })
+    if in_span {
+        // Stepped from p by the gap R - |ρ|, not out from the axis by R: a sphere's overlap is a
+        // difference of R-sized lengths, which the point on the axis would round to R's ulp
+        // (3.7e-9 m at R = 5 cm: 6 % of a 5 mm sphere's weight on a stiff contact, step to step).
+        return Some(ClosestPoint { point: p + radial * ((radius - distance) / distance), feature: face });
+    }
+    Some(ClosestPoint { point: end + radial * (radius / distance), feature: edge })
 }
 
 /// Distance under which two contact points count as one: relative to the particle radius, plus
