@@ -30,7 +30,7 @@ fn slope(law: Law, alpha_deg: f64) -> (f64, f64) {
     let a = alpha_deg.to_radians();
     let gravity = [G * a.sin(), 0.0, -G * a.cos()];
     let world = world(&base_case(law.material(0.5, FRICTION, ROLLING), gravity, floor_plane(), 0.02));
-    let settled = RADIUS as f64 - law.resting(mass() * G * a.cos(), RADIUS as f64).0;
+    let settled = RADIUS as f64 - resting_on_wall(&world, mass() * G * a.cos(), RADIUS as f64).overlap;
     let mut s = stepper(&world, &[sphere(Vec3::new(0.0, 0.0, settled as f32), RADIUS, Vec3::ZERO)], 1);
     let dt = world.timing.dt;
     let (mut t, mut sums) = (0.0, [0.0f64; 5]);
@@ -109,7 +109,8 @@ fn rolling_sphere_stops_at_the_predicted_distance() {
 fn stops_at_the_predicted_distance(law: Law) {
     let v0 = 0.2f32;
     let world = world(&base_case(law.material(0.5, FRICTION, ROLLING), [0.0, 0.0, -G], floor_plane(), 0.02));
-    let (resting_overlap, resting_stiffness) = law.resting(mass() * G, RADIUS as f64);
+    let Resting { overlap: resting_overlap, stiffness: resting_stiffness, .. } =
+        resting_on_wall(&world, mass() * G, RADIUS as f64);
     let settled = RADIUS as f64 - resting_overlap;
     let mut s = stepper(&world, &[sphere(Vec3::new(0.0, 0.0, settled as f32), RADIUS, Vec3::new(v0, 0.0, 0.0))], 1);
     // Rolling without slip from the start: ω_y = v / R.

@@ -140,33 +140,21 @@ fn a_groove_holds_a_sphere_on_both_faces() {
 
 /// The undamped (e = 1) contacts of the fold and trough tests, with `friction`: linear, k = 2,500 N/m,
 /// or Hertz, E = 2×10⁷ Pa, ν = 0.3, soft enough that a 5 mm sphere rests at about the same overlap
-/// (5.1 and 5.0 µm). Returns the material and a sphere's `Resting` under its weight.
-fn fold_material(law: Law, friction: f64) -> (serde_json::Value, Resting) {
-    let weight = sphere(Vec3::ZERO, RADIUS, Vec3::ZERO).mass as f64 * 9.81;
+/// (5.1 and 5.0 µm).
+fn fold_material(law: Law, friction: f64) -> serde_json::Value {
     match law {
-        Law::Linear => {
-            let overlap = weight / FOLD_STIFFNESS;
-            let resting = Resting { overlap, elastic_energy: 0.5 * weight * overlap };
-            (linear_material(FOLD_STIFFNESS, 1.0, friction, 0.0), resting)
-        }
-        Law::Hertz => {
-            let e_star = FOLD_YOUNGS / (2.0 * (1.0 - 0.3f64.powi(2)));
-            let overlap = (3.0 * weight / (4.0 * e_star * (RADIUS as f64).sqrt())).powf(2.0 / 3.0);
-            let resting = Resting { overlap, elastic_energy: 0.4 * weight * overlap };
-            (hertz_material(FOLD_YOUNGS, 1.0, friction, 0.0), resting)
-        }
+        Law::Linear => linear_material(FOLD_STIFFNESS, 1.0, friction, 0.0),
+        Law::Hertz => hertz_material(FOLD_YOUNGS, 1.0, friction, 0.0),
     }
 }
 
 const FOLD_STIFFNESS: f64 = 2500.0;
 const FOLD_YOUNGS: f64 = 2e7;
 
-/// A sphere resting on a wall under its weight: the overlap, and the elastic energy stored
-/// (½ F δ linear, 2/5 F δ Hertz).
-#[derive(Clone, Copy)]
-struct Resting {
-    overlap: f64,
-    elastic_energy: f64,
+/// The sphere of these tests resting on the wall of `world` under its weight.
+fn resting_under_weight(world: &granflow::world::World) -> Resting {
+    let weight = sphere(Vec3::ZERO, RADIUS, Vec3::ZERO).mass as f64 * 9.81;
+    resting_on_wall(world, weight, RADIUS as f64)
 }
 
 /// The mesh of `concave_fold_triangles` with frictionless `fold_material(law)` contacts, and on the
@@ -178,8 +166,8 @@ fn concave_fold(
     y: f32,
 ) -> (std::sync::Arc<granflow::world::World>, granflow::world::particles::NewParticle, Resting) {
     let fold = concave_fold_triangles(degrees);
-    let (material, resting) = fold_material(law, 0.0);
-    let world = world(&base_case(material, [0.0, 0.0, -9.81], mesh_wall(mesh_stl("fold", &fold)), 0.02));
+    let world = world(&base_case(fold_material(law, 0.0), [0.0, 0.0, -9.81], mesh_wall(mesh_stl("fold", &fold)), 0.02));
+    let resting = resting_under_weight(&world);
     let start = sphere(Vec3::new(-0.003, y, RADIUS - resting.overlap as f32), RADIUS, Vec3::new(0.05, 0.0, 0.0));
     (world, start, resting)
 }
@@ -258,7 +246,7 @@ fn a_sphere_sliding_across_a_concave_fold_keeps_its_energy() {
     let folds: Vec<_> = folds.collect();
     for (law, degrees, run) in &folds {
         println!(
-            "{law:?} fold {degrees}°: energy drift {:.3e} of ½ k δ², largest force change {:.3e} m g in a step, {} impact(s); went to x = {:.4} m, back to {:.4} m",
+            "{law:?} fold {degrees}°: energy drift {:.3e} of the resting elastic energy, largest force change {:.3e} m g in a step, {} impact(s); went to x = {:.4} m, back to {:.4} m",
             run.energy_drift, run.force_change, run.impacts, run.furthest, run.back
         );
     }
@@ -332,8 +320,8 @@ fn rock_in_trough(law: Law, rc: f64, segments: usize, friction: f64, seconds: f6
     } else {
         (mesh_wall(mesh_stl("trough", &trough_triangles(rc, facets, segments))), rc * (0.5 * facet).cos())
     };
-    let (material, resting) = fold_material(law, friction);
-    let world = world(&base_case(material, [0.0, 0.0, -9.81], walls, 0.02));
+    let world = world(&base_case(fold_material(law, friction), [0.0, 0.0, -9.81], walls, 0.02));
+    let resting = resting_under_weight(&world);
     let (r, g) = (RADIUS as f64, 9.81);
     let mass = sphere(Vec3::ZERO, RADIUS, Vec3::ZERO).mass as f64;
     let angle = ((14.5f64.to_radians() / facet).floor() + 0.5) * facet;

@@ -42,20 +42,25 @@ impl Law {
             Law::Hertz => hertz_material(LAW_YOUNGS, restitution, friction, rolling),
         }
     }
+}
 
-    /// The overlap of a sphere of `radius` on a wall of the same material that carries a normal
-    /// force `force`, and the tangent stiffness S_n there: F / k_n and k_n, or
-    /// (3 F / (4 E* sqrt(r)))^(2/3) and 2 E* sqrt(r δ) with E* = E / (2 (1 - ν²)).
-    pub fn resting(self, force: f64, radius: f64) -> (f64, f64) {
-        match self {
-            Law::Linear => (force / LAW_STIFFNESS, LAW_STIFFNESS),
-            Law::Hertz => {
-                let e_star = LAW_YOUNGS / (2.0 * (1.0 - 0.3f64.powi(2)));
-                let overlap = (3.0 * force / (4.0 * e_star * radius.sqrt())).powf(2.0 / 3.0);
-                (overlap, 2.0 * e_star * (radius * overlap).sqrt())
-            }
-        }
-    }
+/// A sphere of `radius` pressed on the wall material of `world` (its first particle-wall pair)
+/// by a normal force `force` [N].
+#[derive(Clone, Copy, Debug)]
+pub struct Resting {
+    /// The overlap at which the normal law's elastic part carries the force [m].
+    pub overlap: f64,
+    /// The tangent stiffness S_n there [N/m].
+    pub stiffness: f64,
+    /// The elastic energy stored there [J].
+    pub elastic_energy: f64,
+}
+
+pub fn resting_on_wall(world: &World, force: f64, radius: f64) -> Resting {
+    let params = &world.contacts.wall[0];
+    let overlap = granflow::physics::overlap_at_force(params, force, radius);
+    let n = granflow::physics::normal_force(params, overlap as f32, 0.0, 1.0, radius as f32);
+    Resting { overlap, stiffness: n.stiffness as f64, elastic_energy: n.elastic_energy as f64 }
 }
 
 /// A case with one particle material `m` and one wall material `w` (same values), no fill.
