@@ -204,7 +204,29 @@ struct WallNormal {
     wedge_normal: vec3<f32>,
     wedge_law: NormalContact,
     pressing: f32,
-    fold: u32,
+    parent: u32,
+    link: f32,
+}
+
+// How much of one contact a wall contact `depth` deep and the nearer contact it shares a wedge
+// `wedge_depth` deep with are, for their shared friction (the CPU's fold_link says why).
+fn fold_link(wedge_depth: f32, depth: f32) -> f32 {
+    if depth > 0.0 {
+        return clamp(wedge_depth / depth, 0.0, 1.0);
+    }
+    return 0.0;
+}
+
+// The part of a wedge's normal force taken from the pressing of the farther of the two contacts
+// sharing it; the nearer loses the rest (the CPU's wedge_part says why).
+fn wedge_part(farther: f32, nearer: f32, wedge: f32) -> f32 {
+    let own_farther = max(farther - wedge, 0.0);
+    let own_nearer = max(nearer - wedge, 0.0);
+    let unshared = own_farther + own_nearer;
+    if unshared > 0.0 {
+        return own_nearer / unshared;
+    }
+    return 0.5;
 }
 
 struct WallCandidate {
@@ -668,22 +690,36 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         let contact_velocity = v + cross(omega * radius, normal) - surface;
         let r_eff = wall_contact_radius(prim, cand.feature, radius, cand.offset);
         var m = WallNormal(normal, gap, contact_velocity, r_eff, NormalContact(0.0, 0.0, 0.0, 0.0), vec3<f32>(0.0),
-                           NormalContact(0.0, 0.0, 0.0, 0.0), 0.0, a);
+                           NormalContact(0.0, 0.0, 0.0, 0.0), 0.0, a, 0.0);
         if gap < 0.0 {
             m.law = normal_force(table, -gap, dot(contact_velocity, normal), mass, r_eff);
-            var wedge_taken = 0.0;
+            var taken = 0.0;
             let wedge = wedges[a];
             if wedge.found {
                 let depth = sqrt(dot(wedge.point, wedge.point));
                 m.wedge_normal = wedge.point / depth;
                 m.wedge_law = normal_force(table, radius - depth, dot(v - surface, m.wedge_normal), mass, r_eff);
-                wedge_taken = m.wedge_law.force;
-                m.fold = normals[wedge_with_of[a]].fold;
+                m.parent = wedge_with_of[a];
+                m.link = fold_link(radius - depth, -gap);
+                taken = wedge_part(m.law.force, normals[m.parent].law.force, m.wedge_law.force);
+                normals[m.parent].pressing -= (1.0 - taken) * m.wedge_law.force;
             }
-            m.pressing = max(m.law.force - wedge_taken, 0.0);
+            m.pressing = m.law.force - taken * m.wedge_law.force;
         }
-        fold_pressing[m.fold] += m.pressing;
         normals[a] = m;
+    }
+    // Each contact's fold pressing: the sums over each subtree, farther contacts first, then from
+    // the nearest contact down (the CPU's resolve_wall_contacts).
+    for (var k = n_accepted; k > 0u; k -= 1u) {
+        let a = k - 1u;
+        if !keep[a] {
+            continue;
+        }
+        normals[a].pressing = max(normals[a].pressing, 0.0);
+        fold_pressing[a] += normals[a].pressing;
+        if normals[a].parent != a {
+            fold_pressing[normals[a].parent] += normals[a].link * fold_pressing[a];
+        }
     }
     var kept = 0u;
     for (var a = 0u; a < n_accepted; a += 1u) {
@@ -694,6 +730,10 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         let prim = primitives[cand.primitive];
         let table = contact_tables[wall_tables + prim.material];
         let m = normals[a];
+        if m.parent != a {
+            let subtree = fold_pressing[a];
+            fold_pressing[a] = subtree + m.link * (fold_pressing[m.parent] - m.link * subtree);
+        }
         var history = WallContactSlot(vec3<f32>(0.0), EMPTY_SLOT, vec3<f32>(0.0), 0.0, vec3<f32>(0.0), 0u,
                                       vec3<f32>(0.0), FEATURE_FACE);
         if history_of[a] != EMPTY_SLOT {
@@ -723,7 +763,7 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         if touching {
             let rolling_inertia = 0.4 * mass * radius * radius + mass * radius * radius;
             r = resolve_contact(table, m.normal, m.law, m.contact_velocity, omega - prim.angular_velocity, radius,
-                                mass, m.r_eff, rolling_inertia, m.pressing, fold_pressing[m.fold] - m.pressing,
+                                mass, m.r_eff, rolling_inertia, m.pressing, fold_pressing[a] - m.pressing,
                                 springs.tangential_spring, springs.rolling_torque, dt, 1.0);
             summary.wall_damping += r.damping_work;
             summary.wall_sliding += r.sliding_work;

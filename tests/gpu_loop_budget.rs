@@ -439,7 +439,7 @@ fn modelled_passes(world: &World, p: &Particles, cells: &CellLists, lanes: std::
         + (w + 1)
         + w * (w + 1) / 2
         + w * (wsl + 1)
-        + (wsl + 1) * 5
+        + (wsl + 1) * 6
         + wsl * (wsl + 1)
         + wsl * ((wsl + 1) + wsl * (wsl + 1))
 }

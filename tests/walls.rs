@@ -275,6 +275,110 @@ fn a_sphere_sliding_across_a_concave_fold_keeps_its_energy() {
     }
 }
 
+/// What a sphere rolling down a slope over a concave fold went through: the largest step-to-step
+/// change of the wall force relative to its weight, with the x where it happened, the largest
+/// drift of its energy (kinetic, potential, elastic, and the sliding work done) relative to the
+/// resting elastic energy, and the sliding work [J].
+struct RollOver {
+    force_change: f64,
+    at: f32,
+    energy_drift: f64,
+    sliding: f64,
+}
+
+/// Rolls a sphere with `fold_material(law, 0.5)` contacts from rest at `x0`, short of the fold of
+/// `concave_fold_triangles(degrees)`, down the flat face tilted 10° by gravity, over the fold and
+/// 6 mm down the next face (10° - `degrees`); and the world and start.
+fn roll_over_a_fold(
+    law: Law,
+    degrees: f64,
+    x0: f32,
+) -> (RollOver, std::sync::Arc<granflow::world::World>, granflow::world::particles::NewParticle) {
+    let tilt = 10f64.to_radians();
+    let g = [9.81 * tilt.sin(), 0.0, -9.81 * tilt.cos()];
+    let fold = concave_fold_triangles(degrees);
+    let world = world(&base_case(fold_material(law, 0.5), g, mesh_wall(mesh_stl("slope_fold", &fold)), 0.02));
+    let resting = resting_under_weight(&world);
+    let start = sphere(Vec3::new(x0, 0.0, RADIUS - resting.overlap as f32), RADIUS, Vec3::ZERO);
+    let mut s = stepper(&world, &[start], 1);
+    let mass = start.mass as f64;
+    let mut totals = granflow::record::Totals::default();
+    let mut run = RollOver { force_change: 0.0, at: 0.0, energy_drift: 0.0, sliding: 0.0 };
+    let (mut e0, mut last_force) = (None, None);
+    for _ in 0..(0.3 / world.timing.dt) as usize {
+        s.step(&mut totals).expect("no blow-up");
+        let force = s.wall_forces()[0].as_dvec3();
+        let st = s.state();
+        let p =
+            st.particles.position[0].truncate().as_dvec3() + st.particles.position_residual[0].truncate().as_dvec3();
+        let energy =
+            st.particles.kinetic_energy() - mass * (g[0] * p.x + g[2] * p.z) + st.elastic_energy + totals.wall_sliding;
+        let e0 = *e0.get_or_insert(energy);
+        run.energy_drift = run.energy_drift.max((energy - e0).abs() / resting.elastic_energy);
+        if let Some(last) = last_force.replace(force) {
+            let change = (force - last).length() / (mass * 9.81);
+            if change > run.force_change {
+                (run.force_change, run.at) = (change, st.particles.position[0].x);
+            }
+        }
+        if p.x > 0.006 {
+            break;
+        }
+    }
+    run.sliding = totals.wall_sliding;
+    (run, world, start)
+}
+
+#[test]
+fn a_sphere_rolling_over_a_steeper_fold_meets_the_second_face_without_a_force_step() {
+    // A sphere rolling without slip (μ = 0.5, e = 1) down a 10° slope, released 1, 1.5 and 2.5 mm
+    // short of a concave fold of 2° to 5°, rolls over it onto the 8° to 5° face below. Past about
+    // sqrt(2 δ / r) = 2.6° it meets the second face before the fold line is within it: two contact
+    // patches, each with its own friction, until the wedge they share forms and grows. The
+    // friction of the two blends into one as the wedge becomes the shallower one's overlap
+    // (`fold_link`), and the wedge's force is taken from both in proportion to the parts they do not
+    // share (`wedge_part`). Before (twentieth sitting), the contacts shared one friction in full as
+    // soon as the wedge formed, and the wedge was taken from the farther alone: the wall force
+    // stepped by up to 6.8×10⁻² m g, where the shares jumped as the wedge formed or as the two
+    // changed places as the nearer. Hertz contacts (E = 2×10⁷ Pa) start from zero stiffness, so the
+    // force of meeting the second face grows smoothly; the linear contact's begins at k v sin(a) dt a
+    // step, up to 4.4×10⁻² m g here, which would mask the step (measured, not asserted: validation.md).
+    let mut runs = Vec::new();
+    for degrees in [2.0, 3.0, 4.0, 5.0] {
+        for x0 in [-0.001, -0.0015, -0.0025] {
+            let (run, _, _) = roll_over_a_fold(Law::Hertz, degrees, x0);
+            println!(
+                "Hertz, fold {degrees}°, from x = {x0} m: largest force change {:.3e} m g in a step (at x = {:.5} m), \
+                 energy drift {:.3e} of the resting elastic energy, sliding work {:.3e} J",
+                run.force_change, run.at, run.energy_drift, run.sliding
+            );
+            runs.push((degrees, x0, run));
+        }
+    }
+    for (degrees, x0, run) in &runs {
+        let label = format!("fold {degrees}°, from x = {x0} m");
+        assert!(run.force_change < 1e-2, "{label}: the wall force changed by {:.3e} m g in a step", run.force_change);
+        assert!(
+            run.energy_drift < 3e-2,
+            "{label}: the energy drifted by {:.3e} of the resting energy",
+            run.energy_drift
+        );
+    }
+    // Linear contacts, printed for validation.md.
+    for degrees in [3.0, 4.0] {
+        let (run, _, _) = roll_over_a_fold(Law::Linear, degrees, -0.0015);
+        println!(
+            "Linear, fold {degrees}°, from x = -0.0015 m: largest force change {:.3e} m g in a step, energy drift {:.3e}",
+            run.force_change, run.energy_drift
+        );
+    }
+    // On the GPU (lavapipe in CI) the 4° crossing ends in the CPU's state.
+    let (_, world, start) = roll_over_a_fold(Law::Hertz, 4.0, -0.0015);
+    if let Some(x) = assert_gpu_follows_cpu(&world, start, (0.07 / world.timing.dt) as usize, "roll over 4°", 0.1) {
+        assert!(x.x > 0.001, "past the fold");
+    }
+}
+
 /// The lower half of a cylinder of radius `rc` about y as a CAD exporter tessellates it: `facets`
 /// chords over 180°, each a strip from y = -0.05 to 0.05 m in `segments` lengths, each split by its
 /// diagonal into two triangles (one length: slivers whose long edges meet at the strip's width

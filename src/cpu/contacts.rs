@@ -129,9 +129,9 @@ struct ContactResult {
 /// normal law gave `n`, and the forces and work of all three. `pressing` is the normal force that
 /// presses the contact for friction and rolling resistance (its own, less any overlap it shares
 /// with a nearer wall contact), and `fold_pressing` that of the contacts it forms one contact with
-/// across a shallow fold of a wall (0: none; `resolve_wall_contacts`): they share one friction,
-/// capped by their pressing together, each its share of it (the springs the same, each contact
-/// holding a copy).
+/// across a fold of a wall, each weighted by how much of one contact they are (0: none;
+/// `resolve_wall_contacts`): they share one friction, capped by their pressing together, each its
+/// share of it (the springs the same, each contact holding a copy).
 /// Inlined with the laws it calls: out of line, one call per contact with 16 arguments cost more
 /// than the laws (500 dense-settle steps on one thread, with the prefetch: 5.4-6.8 s inlined,
 /// 8.5-11 s not). Particle contacts pass `fold_pressing` 0, which folds their share to 1.
@@ -389,8 +389,8 @@ struct WallScratch {
     wedge: [Option<(Vec3A, usize)>; MAX_WALL_CANDIDATES],
     /// Per old wall slot: continued by some accepted candidate.
     taken: [bool; MAX_WALL_CANDIDATES],
-    /// Per accepted candidate: its normal part (`resolve_wall_contacts`' first pass), and at the
-    /// nearest contact of each fold the pressing of its contacts together.
+    /// Per accepted candidate: its normal part (`resolve_wall_contacts`' first pass), and the
+    /// pressing of the contacts whose friction it shares, each weighted by its link to them.
     normals: [WallNormal; MAX_WALL_CANDIDATES],
     fold_pressing: [f32; MAX_WALL_CANDIDATES],
 }
@@ -660,6 +660,30 @@ fn deepest_shared_wedge(
     deepest
 }
 
+/// How much of one contact a wall contact `depth` deep and the nearer contact it shares a wedge
+/// `wedge_depth` deep with are, for their shared friction: the wedge's part of its depth. 1 over
+/// a shallow fold, where the wedge is the whole overlap of the contact at the fold line, so the
+/// two are one contact patch; 0 where the wedge begins, as on a fold steeper than about
+/// sqrt(2 δ / r), where a sphere meets the second face before the fold line and presses two
+/// patches, each with its own friction. Between, the friction blends continuously: shared in
+/// full, a fold's friction would step from two springs' worth to one as the wedge formed.
+fn fold_link(wedge_depth: f32, depth: f32) -> f32 {
+    if depth > 0.0 { (wedge_depth / depth).clamp(0.0, 1.0) } else { 0.0 }
+}
+
+/// The part of a wedge's normal force `wedge` taken from the pressing of the farther of the two
+/// contacts sharing it, whose own forces are `farther` and `nearer`; the nearer loses the rest.
+/// Each is left pressed in proportion to the force of the overlap it does not share, so the two
+/// together are pressed by `farther + nearer - wedge`: all of it the nearer's where the farther's
+/// overlap lies within the wedge (a shallow fold's contact at the fold line, a joint's rim), half
+/// each where the two are alike, and nothing steps where they change places as the nearer (taken
+/// from the farther alone, the pressing of each would step by the wedge's force there).
+fn wedge_part(farther: f32, nearer: f32, wedge: f32) -> f32 {
+    let (own_farther, own_nearer) = ((farther - wedge).max(0.0), (nearer - wedge).max(0.0));
+    let unshared = own_farther + own_nearer;
+    if unshared > 0.0 { own_nearer / unshared } else { 0.5 }
+}
+
 /// The normal part of a kept wall contact (`resolve_wall_contacts`' first pass).
 #[derive(Clone, Copy, Default)]
 struct WallNormal {
@@ -672,11 +696,13 @@ struct WallNormal {
     law: Option<NormalContact>,
     /// The wedge shared with a nearer contact: its normal and its normal law.
     wedge: Option<(Vec3A, NormalContact)>,
-    /// The normal force pressing the contact for friction, its own less its wedge's.
+    /// The normal force pressing the contact for friction: its own, less its part of each wedge
+    /// it shares with another (`wedge_part`).
     pressing: f32,
-    /// The nearest contact of the fold it lies on (itself when it shares no wedge), by index into
-    /// `accepted`.
-    fold: usize,
+    /// The nearer contact it shares its wedge with (itself when none), by index into `accepted`,
+    /// and how much of one contact the two are: the wedge's depth over its own (`fold_link`).
+    parent: usize,
+    link: f32,
 }
 
 /// Wall contacts, second half: resolves the contacts `select_wall_contacts` accepted and kept, in
@@ -685,15 +711,18 @@ struct WallNormal {
 ///
 /// A first pass takes each contact's normal law, and the wedge it shares with a nearer contact
 /// back (`deepest_shared_wedge`): the normal law at that wedge with the opposite sign, whose force
-/// then no longer presses this contact for friction and rolling resistance. The deepest wedge
+/// then presses neither contact for friction and rolling resistance, taken from the two in
+/// proportion to the parts they do not share (`wedge_part`). The deepest wedge
 /// only: where three contacts overlap, each of the farther two would otherwise take the shared
 /// part back once more (a wedge is never deeper than its contacts, so the elastic balance never
-/// pulls; physics.md, section 7). Contacts linked by shared wedges lie on one shallow fold and are
-/// one contact, so they share one friction too: the second pass resolves each with the pressing
-/// of the fold's contacts together, and each takes its share (`resolve_contact`); a contact that
-/// begins inside a nearer one's wedge starts from that one's springs. Before, each held a spring of
-/// its own, and the one a sphere rolled off slipped its spring away: a sphere rolling in a trough
-/// of 1° facets dissipated 6.7×10⁻³ of its energy in 2 s (validation.md, Walls).
+/// pulls; physics.md, section 7). Contacts linked by shared wedges lie on one fold, and as far as
+/// the wedge is all of the shallower one's overlap they are one contact, so they share one
+/// friction too: the second pass resolves each with the pressing of the fold's contacts together,
+/// each weighted by the product of the links between (`fold_link`; 1 all along a shallow fold),
+/// and each takes its share (`resolve_contact`); a contact that begins inside a nearer one's wedge
+/// starts from that one's springs. Before, each held a spring of its own, and the one a sphere
+/// rolled off slipped its spring away: a sphere rolling in a trough of 1° facets dissipated
+/// 6.7×10⁻³ of its energy in 2 s (validation.md, Walls).
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
 fn resolve_wall_contacts(
@@ -732,7 +761,6 @@ fn resolve_wall_contacts(
             (a, cand, prim, inp.wall_params(material, prim))
         })
     };
-    fold_pressing[..n_accepted].fill(0.0);
     for (a, cand, prim, table) in kept_contacts() {
         let distance = cand.distance2.sqrt();
         let normal = cand.offset / distance;
@@ -748,14 +776,38 @@ fn resolve_wall_contacts(
             // point of the wedge).
             (wedge_normal, normal_force(table, radius - depth, (v - surface).dot(wedge_normal), mass, r_eff))
         });
-        let pressing = law.map_or(0.0, |n| (n.force - shared.map_or(0.0, |(_, s)| s.force)).max(0.0));
-        let fold = wedge[a].map_or(a, |(_, b)| normals[b].fold);
-        fold_pressing[fold] += pressing;
-        normals[a] = WallNormal { normal, gap, contact_velocity, r_eff, law, wedge: shared, pressing, fold };
+        let (parent, link) = wedge[a].map_or((a, 0.0), |(point, b)| (b, fold_link(radius - point.length(), -gap)));
+        let own = law.map_or(0.0, |n| n.force);
+        let wedge_force = shared.map_or(0.0, |(_, s)| s.force);
+        let mut taken = 0.0;
+        if parent != a {
+            let nearer = &mut normals[parent];
+            taken = wedge_part(own, nearer.law.map_or(0.0, |n| n.force), wedge_force);
+            nearer.pressing -= (1.0 - taken) * wedge_force;
+        }
+        let pressing = own - taken * wedge_force;
+        fold_pressing[a] = 0.0;
+        normals[a] = WallNormal { normal, gap, contact_velocity, r_eff, law, wedge: shared, pressing, parent, link };
+    }
+    // Each contact's fold pressing, the pressing of every contact of its fold weighted by the
+    // links between: the sums over each subtree, farther contacts first (a parent is nearer, so
+    // earlier), then from the nearest contact down (`fold_link`).
+    for a in (0..n_accepted).rev().filter(|&a| keep[a]) {
+        let m = &mut normals[a];
+        m.pressing = m.pressing.max(0.0);
+        fold_pressing[a] += m.pressing;
+        if m.parent != a {
+            fold_pressing[m.parent] += m.link * fold_pressing[a];
+        }
     }
     let mut kept = 0usize;
     for (a, cand, prim, table) in kept_contacts() {
-        let WallNormal { normal, gap, contact_velocity, r_eff, law, wedge: shared, pressing, fold } = normals[a];
+        let WallNormal { normal, gap, contact_velocity, r_eff, law, wedge: shared, pressing, parent, link } =
+            normals[a];
+        if parent != a {
+            let subtree = fold_pressing[a];
+            fold_pressing[a] = subtree + link * (fold_pressing[parent] - link * subtree);
+        }
         let history = if history_of[a] == usize::MAX { WallContactSlot::default() } else { old_wall[history_of[a]] };
         // A contact that begins inside a nearer one's wedge continues that one's springs.
         let springs = match wedge[a] {
@@ -792,7 +844,7 @@ fn resolve_wall_contacts(
                 r_eff,
                 rolling_inertia,
                 pressing,
-                fold_pressing[fold] - pressing,
+                fold_pressing[a] - pressing,
                 Vec3A::from(springs.tangential_spring),
                 Vec3A::from(springs.rolling_torque),
                 dt,

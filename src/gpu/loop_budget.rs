@@ -218,6 +218,7 @@ pub fn contact_pass_bound(world: &World, lanes: u64) -> LoopBound {
             what: "normal laws of the kept wall contacts, before the friction a fold's contacts share".into(),
             passes: wall_slots + 1,
         },
+        LoopTerm { what: "the pressing of each fold's contacts, summed over the fold".into(), passes: wall_slots + 1 },
         LoopTerm {
             what: "bridges of wall contacts that ended or touch no longer passed on".into(),
             passes: (wall_slots + 1) + wall_slots * 2 * (wall_slots + 1),
