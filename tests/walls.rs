@@ -275,6 +275,74 @@ fn a_sphere_sliding_across_a_concave_fold_keeps_its_energy() {
     }
 }
 
+/// A V groove along y whose faces rise at `half_angle` on either side of x = 0 (z = |x| tan a,
+/// each 4 × 4 × 2 triangles over 30 mm by 100 mm).
+fn v_groove(half_angle: f64) -> serde_json::Value {
+    let (w, rise) = (0.03, 0.03 * half_angle.tan());
+    let mut groove = parallelogram_triangles([-w, -0.05, rise], [w, 0.0, -rise], [0.0, 0.1, 0.0], 4);
+    groove.extend(parallelogram_triangles([0.0, -0.05, 0.0], [w, 0.0, rise], [0.0, 0.1, 0.0], 4));
+    mesh_wall(mesh_stl(&format!("groove_{:.0}", half_angle.to_degrees() * 10.0), &groove))
+}
+
+#[test]
+fn a_sphere_sliding_along_a_v_groove_rolls_at_the_speed_rigid_body_theory_gives() {
+    // A sphere resting in a horizontal V groove whose faces rise at a (the soft contacts of
+    // `fold_material`, with μ = 0.3 and e = 0.5), each face pressing it with m g / (2 cos a), is
+    // set sliding along it at v0 = 0.2 m/s without spin. It slides with the friction of both faces,
+    // μ m g / cos a, acting at the contact points, whose torque about the rolling axis has the
+    // lever r cos a, until it rolls on them at v = ω r cos a:
+    //   v = v0 − μ g t / cos a,  ω r cos a = (5/2) μ g cos a t  (I = 2/5 m r²),
+    //   v_end = v0 (5/2) cos² a / (1 + (5/2) cos² a)
+    // (5/7 v0 on a flat floor, 0.556 v0 at 45°). The end speed follows from the angular momentum
+    // about the contact line whatever the friction's size, so the speed halfway through the slide
+    // is checked too: the friction of both faces. At 1° the fold line lies within the sphere, so
+    // the two contacts share a wedge, linked by about 0.8 (`fold_link`): the fold's friction is
+    // μ (F₁ + F₂ − F_wedge), which is μ m g / cos a to 10⁻⁴ (physics.md, section 7). At 10° and 45°
+    // the contacts are apart. Each speed within 10⁻³ (the springs' build-up at the start, at most
+    // 4×10⁻⁴ here), and at the end the sphere rolls without slip on both faces.
+    let (v0, mu, g, r) = (0.2f64, 0.3, 9.81, RADIUS as f64);
+    for law in LAWS {
+        for degrees in [1.0f64, 10.0, 45.0] {
+            let a = degrees.to_radians();
+            let material = match law {
+                Law::Linear => linear_material(FOLD_STIFFNESS, 0.5, mu, 0.0),
+                Law::Hertz => hertz_material(FOLD_YOUNGS, 0.5, mu, 0.0),
+            };
+            let world = world(&base_case(material, [0.0, 0.0, -g], v_groove(a), 0.02));
+            let mass = sphere(Vec3::ZERO, RADIUS, Vec3::ZERO).mass as f64;
+            let resting = resting_on_wall(&world, mass * g / (2.0 * a.cos()), r);
+            let centre = Vec3::new(0.0, -0.03, ((r - resting.overlap) / a.cos()) as f32);
+            // At rest first, until the normal oscillation has died away, then set sliding.
+            let mut s = stepper(&world, &[sphere(centre, RADIUS, Vec3::ZERO)], 1);
+            step(&mut s, (0.05 / world.timing.dt) as usize);
+            s.state_mut().particles.velocity[0].y = v0 as f32;
+            let slide = v0 / (mu * g * (1.0 / a.cos() + 2.5 * a.cos()));
+            let halfway = (0.5 * slide / world.timing.dt).round() as usize;
+            step(&mut s, halfway);
+            let v_halfway = s.state().particles.velocity[0].y as f64;
+            let v_expected_halfway = v0 - mu * g * (halfway as f64 * world.timing.dt) / a.cos();
+            step(&mut s, (3.0 * slide / world.timing.dt) as usize - halfway);
+            let p = &s.state().particles;
+            let (v, spin) = (p.velocity[0].y as f64, p.angular_velocity[0].x as f64);
+            let expected = v0 * 2.5 * a.cos().powi(2) / (1.0 + 2.5 * a.cos().powi(2));
+            let rolling = -spin * r * a.cos();
+            println!(
+                "{law:?}, groove {degrees}°: halfway v {v_halfway:.6} m/s against {v_expected_halfway:.6} ({:+.3} %); \
+                 at the end v {v:.6} m/s against {expected:.6} ({:+.3} %), ω r cos a {rolling:.6} m/s \
+                 ({:+.3} % of v), drift across {:.2e} m",
+                100.0 * (v_halfway / v_expected_halfway - 1.0),
+                100.0 * (v / expected - 1.0),
+                100.0 * (rolling / v - 1.0),
+                p.position[0].x
+            );
+            let label = format!("{law:?}, groove {degrees}°");
+            assert!(rel(v_halfway, v_expected_halfway) < 1e-3, "{label}: {v_halfway} m/s halfway");
+            assert!(rel(v, expected) < 1e-3, "{label}: rolls at {v} m/s against {expected} m/s");
+            assert!(rel(rolling, v) < 1e-3, "{label}: ω r cos a = {rolling} m/s against v = {v} m/s");
+        }
+    }
+}
+
 /// What a sphere rolling down a slope over a concave fold went through: the largest step-to-step
 /// change of the wall force relative to its weight, with the x where it happened, the largest
 /// drift of its energy (kinetic, potential, elastic, and the sliding work done) relative to the
