@@ -50,7 +50,7 @@ struct ContactResult {
 }
 
 // The tangential and rolling laws of one contact whose normal law gave `n`, with the friction
-// of a shallow fold's contacts shared (`fold_pressing`: theirs; the CPU's resolve_contact).
+// of a fold's contacts shared (`fold_pressing`: theirs, weighted; the CPU's resolve_contact).
 fn resolve_contact(p: ContactParams, normal: vec3<f32>, n: NormalContact, contact_velocity: vec3<f32>,
                    relative_angular_velocity: vec3<f32>, radius: f32, m_eff: f32, r_eff: f32, rolling_inertia: f32,
                    pressing: f32, fold_pressing: f32, spring: vec3<f32>, spring_torque: vec3<f32>, dt: f32,
@@ -215,6 +215,12 @@ fn fold_link(wedge_depth: f32, depth: f32) -> f32 {
         return clamp(wedge_depth / depth, 0.0, 1.0);
     }
     return 0.0;
+}
+
+// A contact's fold pressing from its subtree's sum, its link and its parent's fold pressing (the
+// CPU's fold_pressing_below).
+fn fold_pressing_below(subtree: f32, link: f32, parent_fold_pressing: f32) -> f32 {
+    return subtree + link * (parent_fold_pressing - link * subtree);
 }
 
 // The part of a wedge's normal force taken from the pressing of the farther of the two contacts
@@ -672,7 +678,7 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         }
     }
     // First each kept contact's normal law and the wedge it gives back, then friction shared by
-    // the contacts of one shallow fold (the CPU's resolve_wall_contacts says why).
+    // the contacts of one fold (the CPU's resolve_wall_contacts says why).
     var normals: array<WallNormal, 16>;
     var fold_pressing: array<f32, 16>;
     for (var a = 0u; a < n_accepted; a += 1u) {
@@ -693,7 +699,7 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
                            NormalContact(0.0, 0.0, 0.0, 0.0), 0.0, a, 0.0);
         if gap < 0.0 {
             m.law = normal_force(table, -gap, dot(contact_velocity, normal), mass, r_eff);
-            var taken = 0.0;
+            var farther_part = 0.0;
             let wedge = wedges[a];
             if wedge.found {
                 let depth = sqrt(dot(wedge.point, wedge.point));
@@ -701,15 +707,15 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
                 m.wedge_law = normal_force(table, radius - depth, dot(v - surface, m.wedge_normal), mass, r_eff);
                 m.parent = wedge_with_of[a];
                 m.link = fold_link(radius - depth, -gap);
-                taken = wedge_part(m.law.force, normals[m.parent].law.force, m.wedge_law.force);
-                normals[m.parent].pressing -= (1.0 - taken) * m.wedge_law.force;
+                farther_part = wedge_part(m.law.force, normals[m.parent].law.force, m.wedge_law.force);
+                normals[m.parent].pressing -= (1.0 - farther_part) * m.wedge_law.force;
             }
-            m.pressing = m.law.force - taken * m.wedge_law.force;
+            m.pressing = m.law.force - farther_part * m.wedge_law.force;
         }
         normals[a] = m;
     }
     // Each contact's fold pressing: the sums over each subtree, farther contacts first, then from
-    // the nearest contact down (the CPU's resolve_wall_contacts).
+    // the nearest contact down (the CPU's sum_fold_subtrees and fold_pressing_below).
     for (var k = n_accepted; k > 0u; k -= 1u) {
         let a = k - 1u;
         if !keep[a] {
@@ -731,8 +737,7 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         let table = contact_tables[wall_tables + prim.material];
         let m = normals[a];
         if m.parent != a {
-            let subtree = fold_pressing[a];
-            fold_pressing[a] = subtree + m.link * (fold_pressing[m.parent] - m.link * subtree);
+            fold_pressing[a] = fold_pressing_below(fold_pressing[a], m.link, fold_pressing[m.parent]);
         }
         var history = WallContactSlot(vec3<f32>(0.0), EMPTY_SLOT, vec3<f32>(0.0), 0.0, vec3<f32>(0.0), 0u,
                                       vec3<f32>(0.0), FEATURE_FACE);

@@ -350,8 +350,15 @@ fn a_sphere_sliding_along_a_v_groove_rolls_at_the_speed_rigid_body_theory_gives(
 struct RollOver {
     force_change: f64,
     at: f32,
+    /// The largest change of that change from one step to the next (a ramp's is small, a step's
+    /// is the step), relative to the weight.
+    jump: f64,
     energy_drift: f64,
     sliding: f64,
+    /// Whether it got 6 mm beyond the fold within 0.3 s.
+    crossed: bool,
+    /// The elastic energy it rests with on the slope [J].
+    resting_energy: f64,
 }
 
 /// Rolls a sphere with `fold_material(law, 0.5)` contacts from rest at `x0`, short of the fold of
@@ -366,13 +373,22 @@ fn roll_over_a_fold(
     let g = [9.81 * tilt.sin(), 0.0, -9.81 * tilt.cos()];
     let fold = concave_fold_triangles(degrees);
     let world = world(&base_case(fold_material(law, 0.5), g, mesh_wall(mesh_stl("slope_fold", &fold)), 0.02));
-    let resting = resting_under_weight(&world);
+    let mass = sphere(Vec3::ZERO, RADIUS, Vec3::ZERO).mass as f64;
+    // Pressed by its weight's part across the slope.
+    let resting = resting_on_wall(&world, mass * 9.81 * tilt.cos(), RADIUS as f64);
     let start = sphere(Vec3::new(x0, 0.0, RADIUS - resting.overlap as f32), RADIUS, Vec3::ZERO);
     let mut s = stepper(&world, &[start], 1);
-    let mass = start.mass as f64;
     let mut totals = granflow::record::Totals::default();
-    let mut run = RollOver { force_change: 0.0, at: 0.0, energy_drift: 0.0, sliding: 0.0 };
-    let (mut e0, mut last_force) = (None, None);
+    let mut run = RollOver {
+        force_change: 0.0,
+        jump: 0.0,
+        at: 0.0,
+        energy_drift: 0.0,
+        sliding: 0.0,
+        crossed: false,
+        resting_energy: resting.elastic_energy,
+    };
+    let (mut e0, mut last_force, mut last_change) = (None, None, None);
     for _ in 0..(0.3 / world.timing.dt) as usize {
         s.step(&mut totals).expect("no blow-up");
         let force = s.wall_forces()[0].as_dvec3();
@@ -384,12 +400,16 @@ fn roll_over_a_fold(
         let e0 = *e0.get_or_insert(energy);
         run.energy_drift = run.energy_drift.max((energy - e0).abs() / resting.elastic_energy);
         if let Some(last) = last_force.replace(force) {
-            let change = (force - last).length() / (mass * 9.81);
-            if change > run.force_change {
-                (run.force_change, run.at) = (change, st.particles.position[0].x);
+            let change = force - last;
+            if change.length() / (mass * 9.81) > run.force_change {
+                (run.force_change, run.at) = (change.length() / (mass * 9.81), st.particles.position[0].x);
+            }
+            if let Some(before) = last_change.replace(change) {
+                run.jump = run.jump.max((change - before).length() / (mass * 9.81));
             }
         }
         if p.x > 0.006 {
+            run.crossed = true;
             break;
         }
     }
@@ -399,33 +419,41 @@ fn roll_over_a_fold(
 
 #[test]
 fn a_sphere_rolling_over_a_steeper_fold_meets_the_second_face_without_a_force_step() {
-    // A sphere rolling without slip (μ = 0.5, e = 1) down a 10° slope, released 1, 1.5 and 2.5 mm
-    // short of a concave fold of 2° to 5°, rolls over it onto the 8° to 5° face below. Past about
+    // A sphere rolling (μ = 0.5, e = 1) down a 10° slope, released 1, 1.5 and 2.5 mm short of a
+    // concave fold of 2° to 5°, rolls over it onto the 8° to 5° face below. Past about
     // sqrt(2 δ / r) = 2.6° it meets the second face before the fold line is within it: two contact
     // patches, each with its own friction, until the wedge they share forms and grows. The
     // friction of the two blends into one as the wedge becomes the shallower one's overlap
     // (`fold_link`), and the wedge's force is taken from both in proportion to the parts they do not
     // share (`wedge_part`). Before (twentieth sitting), the contacts shared one friction in full as
-    // soon as the wedge formed, and the wedge was taken from the farther alone: the wall force
-    // stepped by up to 6.8×10⁻² m g, where the shares jumped as the wedge formed or as the two
-    // changed places as the nearer. Hertz contacts (E = 2×10⁷ Pa) start from zero stiffness, so the
-    // force of meeting the second face grows smoothly; the linear contact's begins at k v sin(a) dt a
-    // step, up to 4.4×10⁻² m g here, which would mask the step (measured, not asserted: validation.md).
+    // soon as the wedge formed, and the wedge was taken from the farther alone, so the shares
+    // jumped as the wedge formed or as the two changed places as the nearer: the wall force
+    // stepped by up to 7.1×10⁻² m g, and its change from one step to the next changed by 6×10⁻³
+    // to 7.2×10⁻² m g at 2°-4°. Hertz contacts (E = 2×10⁷ Pa) begin at zero stiffness, so meeting
+    // the second face is a smooth ramp: asserted, the force changes by less than 10⁻² m g a step
+    // and that change by less than 3×10⁻³ m g (measured at most 6.6×10⁻³ and 1.6×10⁻³). A linear
+    // contact's force begins at k v sin(a) dt a step, a kink of its own that would mask the step
+    // (printed, not asserted). The crossing completes, the sphere rolls (sliding work below 10⁻²
+    // of the resting elastic energy) and its energy stays within 3×10⁻² of that (the blend does
+    // a little work while it links two loaded springs: physics.md, section 7).
     let mut runs = Vec::new();
     for degrees in [2.0, 3.0, 4.0, 5.0] {
         for x0 in [-0.001, -0.0015, -0.0025] {
             let (run, _, _) = roll_over_a_fold(Law::Hertz, degrees, x0);
             println!(
                 "Hertz, fold {degrees}°, from x = {x0} m: largest force change {:.3e} m g in a step (at x = {:.5} m), \
-                 energy drift {:.3e} of the resting elastic energy, sliding work {:.3e} J",
-                run.force_change, run.at, run.energy_drift, run.sliding
+                 its largest change {:.3e} m g, energy drift {:.3e} of the resting elastic energy, sliding work {:.3e} J",
+                run.force_change, run.at, run.jump, run.energy_drift, run.sliding
             );
             runs.push((degrees, x0, run));
         }
     }
     for (degrees, x0, run) in &runs {
         let label = format!("fold {degrees}°, from x = {x0} m");
+        assert!(run.crossed, "{label}: the sphere rolled 6 mm beyond the fold");
         assert!(run.force_change < 1e-2, "{label}: the wall force changed by {:.3e} m g in a step", run.force_change);
+        assert!(run.jump < 3e-3, "{label}: the force's change a step changed by {:.3e} m g", run.jump);
+        assert!(run.sliding < 1e-2 * run.resting_energy, "{label}: sliding work {:.3e} J", run.sliding);
         assert!(
             run.energy_drift < 3e-2,
             "{label}: the energy drifted by {:.3e} of the resting energy",
@@ -436,8 +464,9 @@ fn a_sphere_rolling_over_a_steeper_fold_meets_the_second_face_without_a_force_st
     for degrees in [3.0, 4.0] {
         let (run, _, _) = roll_over_a_fold(Law::Linear, degrees, -0.0015);
         println!(
-            "Linear, fold {degrees}°, from x = -0.0015 m: largest force change {:.3e} m g in a step, energy drift {:.3e}",
-            run.force_change, run.energy_drift
+            "Linear, fold {degrees}°, from x = -0.0015 m: largest force change {:.3e} m g in a step, its largest \
+             change {:.3e} m g, energy drift {:.3e}",
+            run.force_change, run.jump, run.energy_drift
         );
     }
     // On the GPU (lavapipe in CI) the 4° crossing ends in the CPU's state.
@@ -562,16 +591,25 @@ fn a_sphere_rocking_in_a_finely_tessellated_trough_keeps_its_energy() {
 /// period of a sphere rolling in a cylinder, 2π sqrt(7 (R_c - r) / (5 g)) times the pendulum's
 /// amplitude factor (2/π) K(sin(θ0/2)) = 1.00402 at θ0 = 14.5°, within 0.5 %, and its energy,
 /// springs included, stays within 10⁻³ of the release energy m g h (linear contacts; Hertz in
-/// the drum). On the GPU the first 0.1 s on the strips (linear) end in the CPU's state.
+/// the drum). The same on strips of R_c = 1.5 r (linear), where it touches three facets at once
+/// and the fold's friction is shared along two links to the nearest contact. On the GPU the first
+/// 0.1 s on the strips (linear, both radii) end in the CPU's state.
 #[test]
 fn a_sphere_rolling_in_a_finely_tessellated_trough_keeps_its_energy_and_period() {
-    let (rc, r, g) = (10.0 * RADIUS as f64, RADIUS as f64, 9.81);
-    let period = std::f64::consts::TAU * (7.0 * (rc - r) / (5.0 * g)).sqrt() * 1.00402;
+    let (r, g) = (RADIUS as f64, 9.81);
     let (strips, lengths, drum) = (("mesh, 100 mm strips", 1), ("mesh, 1 mm lengths", 100), ("drum", 0));
-    let runs =
-        [(Law::Linear, strips), (Law::Linear, lengths), (Law::Linear, drum), (Law::Hertz, strips), (Law::Hertz, drum)];
-    for (law, (trough, segments)) in runs {
-        let label = &format!("{law:?}, {trough}");
+    let runs = [
+        (Law::Linear, strips, 10.0),
+        (Law::Linear, lengths, 10.0),
+        (Law::Linear, drum, 10.0),
+        (Law::Hertz, strips, 10.0),
+        (Law::Hertz, drum, 10.0),
+        (Law::Linear, strips, 1.5),
+    ];
+    for (law, (trough, segments), radii) in runs {
+        let rc = radii * r;
+        let period = std::f64::consts::TAU * (7.0 * (rc - r) / (5.0 * g)).sqrt() * 1.00402;
+        let label = &format!("{law:?}, R_c = {radii} r, {trough}");
         let rocking = rock_in_trough(law, rc, segments, 0.5, 2.0);
         let turns = &rocking.turns;
         let measured = 2.0 * (turns[turns.len() - 1] - turns[0]) / (turns.len() - 1) as f64;
@@ -585,9 +623,10 @@ fn a_sphere_rolling_in_a_finely_tessellated_trough_keeps_its_energy_and_period()
             100.0 * (measured / period - 1.0)
         );
         assert!(turns.len() >= 7, "{label}: {} turns in 2 s", turns.len());
-        // With Hertz contacts the facets' kicks build the undamped normal oscillation up until,
-        // after 1.6 s, the contact all but unloads (to 10⁻⁶ of the weight) and slips: 6.0×10⁻³
-        // m g h of sliding work by 2 s, 99.5 % of it with one contact (validation.md, Walls).
+        // With Hertz contacts the facets' kicks build the undamped normal oscillation up until the
+        // contact all but unloads and slips: 1.9×10⁻³ m g h of sliding work by 2 s (twentieth
+        // sitting, before the fold's friction was blended: 6.0×10⁻³, 99.5 % of it with one
+        // contact after 1.6 s; validation.md, Walls).
         if matches!(law, Law::Linear) || segments == 0 {
             assert!(rocking.drift < 1e-3, "{label}: the energy drifted by {:.3e} of m g h", rocking.drift);
         }

@@ -127,11 +127,12 @@ struct ContactResult {
 
 /// Shared by particle and wall contacts: the tangential and rolling laws of one contact whose
 /// normal law gave `n`, and the forces and work of all three. `pressing` is the normal force that
-/// presses the contact for friction and rolling resistance (its own, less any overlap it shares
-/// with a nearer wall contact), and `fold_pressing` that of the contacts it forms one contact with
-/// across a fold of a wall, each weighted by how much of one contact they are (0: none;
+/// presses the contact for friction and rolling resistance (its own, less its part of each wedge
+/// it shares with another wall contact), and `fold_pressing` that of the contacts it shares a
+/// fold of a wall with, each weighted by how much of one contact they are (0: none;
 /// `resolve_wall_contacts`): they share one friction, capped by their pressing together, each its
-/// share of it (the springs the same, each contact holding a copy).
+/// share of it (each contact holding a copy of the springs, the same spring where it began inside
+/// a nearer one's wedge).
 /// Inlined with the laws it calls: out of line, one call per contact with 16 arguments cost more
 /// than the laws (500 dense-settle steps on one thread, with the prefetch: 5.4-6.8 s inlined,
 /// 8.5-11 s not). Particle contacts pass `fold_pressing` 0, which folds their share to 1.
@@ -662,26 +663,49 @@ fn deepest_shared_wedge(
 
 /// How much of one contact a wall contact `depth` deep and the nearer contact it shares a wedge
 /// `wedge_depth` deep with are, for their shared friction: the wedge's part of its depth. 1 over
-/// a shallow fold, where the wedge is the whole overlap of the contact at the fold line, so the
-/// two are one contact patch; 0 where the wedge begins, as on a fold steeper than about
-/// sqrt(2 δ / r), where a sphere meets the second face before the fold line and presses two
-/// patches, each with its own friction. Between, the friction blends continuously: shared in
-/// full, a fold's friction would step from two springs' worth to one as the wedge formed.
+/// a shallow fold where the contact is the one at the fold line, whose overlap is all wedge, and
+/// close to it where both are face contacts (1 - r a^2 / (8 δ) for two faces at a): one contact
+/// patch; 0 where the wedge begins, as on a fold steeper than about sqrt(2 δ / r), where a
+/// sphere meets the second face before the fold line and presses two patches, each with its own
+/// friction. Between, the friction blends continuously: shared in full, a fold's friction would
+/// step from two springs' worth to one as the wedge formed.
 fn fold_link(wedge_depth: f32, depth: f32) -> f32 {
     if depth > 0.0 { (wedge_depth / depth).clamp(0.0, 1.0) } else { 0.0 }
 }
 
 /// The part of a wedge's normal force `wedge` taken from the pressing of the farther of the two
 /// contacts sharing it, whose own forces are `farther` and `nearer`; the nearer loses the rest.
-/// Each is left pressed in proportion to the force of the overlap it does not share, so the two
-/// together are pressed by `farther + nearer - wedge`: all of it the nearer's where the farther's
-/// overlap lies within the wedge (a shallow fold's contact at the fold line, a joint's rim), half
-/// each where the two are alike, and nothing steps where they change places as the nearer (taken
-/// from the farther alone, the pressing of each would step by the wedge's force there).
+/// Of two contacts sharing only this wedge, each is left pressed in proportion to the force of
+/// the overlap it does not share, the two together by `farther + nearer - wedge`: all of it the
+/// nearer's where the farther's overlap lies within the wedge (a shallow fold's contact at the
+/// fold line, a joint's rim), half each where the two are alike, and nothing steps where they
+/// change places as the nearer (taken from the farther alone, the pressing of each would step by
+/// the wedge's force there). A contact sharing several wedges loses its part of each.
 fn wedge_part(farther: f32, nearer: f32, wedge: f32) -> f32 {
     let (own_farther, own_nearer) = ((farther - wedge).max(0.0), (nearer - wedge).max(0.0));
     let unshared = own_farther + own_nearer;
     if unshared > 0.0 { own_nearer / unshared } else { 0.5 }
+}
+
+/// The fold pressing of a fold's contacts (`resolve_wall_contacts`), first half: into `sums`
+/// (zero on entry), each kept contact's pressing, clamped at 0, plus the sums of its children's
+/// subtrees weighted by their links, farther contacts first (a parent is nearer, so earlier).
+fn sum_fold_subtrees(normals: &mut [WallNormal], keep: &[bool], sums: &mut [f32]) {
+    for a in (0..normals.len()).rev().filter(|&a| keep[a]) {
+        let m = &mut normals[a];
+        m.pressing = m.pressing.max(0.0);
+        sums[a] += m.pressing;
+        if m.parent != a {
+            sums[m.parent] += m.link * sums[a];
+        }
+    }
+}
+
+/// The fold pressing of a fold's contacts, second half, from the nearest down: a contact's, from
+/// its subtree's sum `subtree`, its link to its parent and the parent's fold pressing, the sum of
+/// every contact's pressing weighted by the product of the links between.
+fn fold_pressing_below(subtree: f32, link: f32, parent_fold_pressing: f32) -> f32 {
+    subtree + link * (parent_fold_pressing - link * subtree)
 }
 
 /// The normal part of a kept wall contact (`resolve_wall_contacts`' first pass).
@@ -718,7 +742,7 @@ struct WallNormal {
 /// pulls; physics.md, section 7). Contacts linked by shared wedges lie on one fold, and as far as
 /// the wedge is all of the shallower one's overlap they are one contact, so they share one
 /// friction too: the second pass resolves each with the pressing of the fold's contacts together,
-/// each weighted by the product of the links between (`fold_link`; 1 all along a shallow fold),
+/// each weighted by the product of the links between (`fold_link`; about 1 over a shallow fold),
 /// and each takes its share (`resolve_contact`); a contact that begins inside a nearer one's wedge
 /// starts from that one's springs. Before, each held a spring of its own, and the one a sphere
 /// rolled off slipped its spring away: a sphere rolling in a trough of 1° facets dissipated
@@ -769,50 +793,44 @@ fn resolve_wall_contacts(
         let contact_velocity = v + (omega * radius).cross(normal) - surface;
         let r_eff = wall_contact_radius(prim, cand.feature, radius, cand.offset);
         let law = (gap < 0.0).then(|| normal_force(table, -gap, contact_velocity.dot(normal), mass, r_eff));
-        let shared = wedge[a].map(|(point, _)| {
+        let (mut shared, mut parent, mut link) = (None, a, 0.0);
+        if let Some((point, b)) = wedge[a] {
             let depth = point.length();
             let wedge_normal = point / depth;
             // The wedge's depth changes with the centre's motion alone (the sphere's spin moves no
             // point of the wedge).
-            (wedge_normal, normal_force(table, radius - depth, (v - surface).dot(wedge_normal), mass, r_eff))
-        });
-        let (parent, link) = wedge[a].map_or((a, 0.0), |(point, b)| (b, fold_link(radius - point.length(), -gap)));
+            let n = normal_force(table, radius - depth, (v - surface).dot(wedge_normal), mass, r_eff);
+            (shared, parent, link) = (Some((wedge_normal, n)), b, fold_link(radius - depth, -gap));
+        }
         let own = law.map_or(0.0, |n| n.force);
         let wedge_force = shared.map_or(0.0, |(_, s)| s.force);
-        let mut taken = 0.0;
+        let mut farther_part = 0.0;
         if parent != a {
             let nearer = &mut normals[parent];
-            taken = wedge_part(own, nearer.law.map_or(0.0, |n| n.force), wedge_force);
-            nearer.pressing -= (1.0 - taken) * wedge_force;
+            farther_part = wedge_part(own, nearer.law.map_or(0.0, |n| n.force), wedge_force);
+            nearer.pressing -= (1.0 - farther_part) * wedge_force;
         }
-        let pressing = own - taken * wedge_force;
+        let pressing = own - farther_part * wedge_force;
         fold_pressing[a] = 0.0;
         normals[a] = WallNormal { normal, gap, contact_velocity, r_eff, law, wedge: shared, pressing, parent, link };
     }
     // Each contact's fold pressing, the pressing of every contact of its fold weighted by the
-    // links between: the sums over each subtree, farther contacts first (a parent is nearer, so
-    // earlier), then from the nearest contact down (`fold_link`).
-    for a in (0..n_accepted).rev().filter(|&a| keep[a]) {
-        let m = &mut normals[a];
-        m.pressing = m.pressing.max(0.0);
-        fold_pressing[a] += m.pressing;
-        if m.parent != a {
-            fold_pressing[m.parent] += m.link * fold_pressing[a];
-        }
-    }
+    // product of the links between (`fold_link`): the subtrees' sums here, then from the nearest
+    // contact down in the second pass.
+    sum_fold_subtrees(&mut normals[..n_accepted], &keep[..n_accepted], &mut fold_pressing[..n_accepted]);
     let mut kept = 0usize;
     for (a, cand, prim, table) in kept_contacts() {
         let WallNormal { normal, gap, contact_velocity, r_eff, law, wedge: shared, pressing, parent, link } =
             normals[a];
         if parent != a {
-            let subtree = fold_pressing[a];
-            fold_pressing[a] = subtree + link * (fold_pressing[parent] - link * subtree);
+            fold_pressing[a] = fold_pressing_below(fold_pressing[a], link, fold_pressing[parent]);
         }
         let history = if history_of[a] == usize::MAX { WallContactSlot::default() } else { old_wall[history_of[a]] };
         // A contact that begins inside a nearer one's wedge continues that one's springs.
-        let springs = match wedge[a] {
-            Some((_, b)) if history_of[a] == usize::MAX && history_of[b] != usize::MAX => old_wall[history_of[b]],
-            _ => history,
+        let springs = if parent != a && history_of[a] == usize::MAX && history_of[parent] != usize::MAX {
+            old_wall[history_of[parent]]
+        } else {
+            history
         };
         let bridge_volume = if forms[a] {
             bridge_share(radius, 0.0) * liquid_scale
@@ -1142,4 +1160,71 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
     *out.force = force.extend(liquid);
     *out.torque = torque.extend(0.0);
     *out.summary = summary;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::world::sizes::Rng;
+
+    /// The two sweeps of a fold's pressing against the definition, Σ_i W_ki P_i with W_ki the
+    /// product of the links on the path between k and i, on random forests of up to 12 contacts
+    /// (chains, stars, several folds, contacts not kept, pressings clamped at 0).
+    #[test]
+    fn fold_pressing_sweeps_sum_every_contact_weighted_by_the_links_between() {
+        let mut rng = Rng::new(7);
+        for _ in 0..2000 {
+            let n = 1 + (rng.next_u64() % 12) as usize;
+            let mut normals = vec![WallNormal::default(); n];
+            for (a, m) in normals.iter_mut().enumerate() {
+                m.pressing = rng.range(-0.2, 1.0) as f32;
+                (m.parent, m.link) = (a, 0.0);
+                if a > 0 && rng.uniform() < 0.7 {
+                    m.parent = (rng.next_u64() % a as u64) as usize;
+                    m.link = [0.0, 1.0, rng.uniform() as f32][(rng.next_u64() % 3) as usize];
+                }
+            }
+            // A contact not kept is nobody's parent and has none.
+            let keep: Vec<bool> = (0..n)
+                .map(|a| {
+                    let has_children = normals.iter().enumerate().any(|(c, m)| c != a && m.parent == a);
+                    normals[a].parent != a || has_children || rng.uniform() < 0.8
+                })
+                .collect();
+            let own: Vec<f32> = (0..n).map(|a| if keep[a] { normals[a].pressing.max(0.0) } else { 0.0 }).collect();
+            let mut sums = vec![0.0f32; n];
+            sum_fold_subtrees(&mut normals, &keep, &mut sums);
+            for a in (0..n).filter(|&a| keep[a] && normals[a].parent != a) {
+                sums[a] = fold_pressing_below(sums[a], normals[a].link, sums[normals[a].parent]);
+            }
+            // The path weights from each contact's chain of ancestors.
+            let chain = |mut a: usize| {
+                let mut up = vec![(a, 1.0f64)];
+                while normals[a].parent != a {
+                    let w = up.last().unwrap().1 * normals[a].link as f64;
+                    a = normals[a].parent;
+                    up.push((a, w));
+                }
+                up
+            };
+            for k in (0..n).filter(|&k| keep[k]) {
+                let from_k = chain(k);
+                let expected: f64 = (0..n)
+                    .filter(|&i| keep[i])
+                    .filter_map(|i| {
+                        let from_i = chain(i);
+                        // The lowest common ancestor, if the two lie on one fold.
+                        let (meet, wk) = from_k.iter().find(|(c, _)| from_i.iter().any(|(d, _)| d == c))?;
+                        let wi = from_i.iter().find(|(d, _)| d == meet).unwrap().1;
+                        Some(wk * wi * own[i] as f64)
+                    })
+                    .sum();
+                assert!(
+                    (sums[k] as f64 - expected).abs() <= 1e-5 * (1.0 + expected),
+                    "contact {k} of {n}: {} against {expected}",
+                    sums[k]
+                );
+            }
+        }
+    }
 }
