@@ -568,11 +568,11 @@ fn a_sphere_rocking_in_a_finely_tessellated_trough_keeps_its_energy() {
     // on a nearer candidate's triangle was dropped, the diagonal of a strip whose other half
     // reported the fold line, and the triangle beside a vertex touching the fold only there, acted
     // too (in 1 mm lengths: 2.3×10⁻² m g h and 0.11 m g; R_c = 4 r: up to 5 contacts, 1.7 m g h).
-    // On the GPU (lavapipe in CI) the first 0.1 s of the first and the second end in the CPU's state.
+    // Each with both laws (Hertz E = 2×10⁷ Pa, `fold_material`). On the GPU (lavapipe in CI) the
+    // first 0.1 s of the first and the second (linear) end in the CPU's state.
     let troughs = [(10.0, 1), (10.0, 100), (4.0, 1), (2.0, 1), (1.5, 1)];
-    // Hertz (E = 2×10⁷ Pa, `fold_material`) on the first and the last.
-    let runs = troughs.into_iter().enumerate().map(|t| (Law::Linear, t));
-    for (law, (k, (radii, segments))) in runs.chain([0, 4].map(|k| (Law::Hertz, (k, troughs[k])))) {
+    let runs = LAWS.into_iter().flat_map(|law| troughs.into_iter().enumerate().map(move |t| (law, t)));
+    for (law, (k, (radii, segments))) in runs {
         let Rocking { drift, along, world, start, .. } = rock_in_trough(law, radii * RADIUS as f64, segments, 0.0, 1.0);
         let label = format!("{law:?}, R_c = {radii} r in {segments} length(s)");
         println!("{label}: energy drift {drift:.3e} of m g h, largest force along the trough {along:.3e} m g");
