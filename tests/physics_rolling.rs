@@ -128,8 +128,8 @@ fn stops_at_the_predicted_distance(law: Law) {
         }
         smallest_since = smallest_since.min(angle);
     }
+    let distance = centre(s.state(), 0).x;
     let p = &s.state().particles;
-    let distance = p.position[0].x as f64 + p.position_residual[0].x as f64;
     // A constant torque M_max = μ_r R m g from the start stops the sphere after 7 v0² / (10 μ_r g).
     // The EPSD spring of the new contact first winds up, k_r ω0 Δt a step, and while it is below
     // M_max the torque is the spring's less the dashpot's, c_r ω0 with c_r = 2 η_r sqrt(I_r k_r)

@@ -10,7 +10,7 @@
 
 mod support;
 
-use glam::{DVec3, Vec3};
+use glam::Vec3;
 use granflow::gpu::stepper::GpuStepper;
 use granflow::record::Totals;
 use granflow::stepper::{SimState, Stepper};
@@ -42,12 +42,6 @@ fn state(world: &World, particles: &[NewParticle]) -> SimState {
     }
     state.next_id = particles.len() as u32;
     state
-}
-
-/// The full centre of particle `i`: f32 centre plus residual, in f64.
-fn centre(s: &SimState, i: usize) -> DVec3 {
-    let p = &s.particles;
-    p.position[i].truncate().as_dvec3() + p.position_residual[i].truncate().as_dvec3()
 }
 
 /// Steps `stepper` `n` times, calling `each` after every step; returns the wall impacts.

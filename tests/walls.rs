@@ -199,8 +199,11 @@ fn slide_across(
         s.step(&mut totals).expect("no blow-up");
         let force = s.wall_forces()[0].length() as f64;
         let st = s.state();
-        let z = st.particles.position[0].z as f64 + st.particles.position_residual[0].z as f64;
-        (st.particles.kinetic_energy() + mass * g * z + st.elastic_energy, force, st.particles.position[0].x)
+        (
+            st.particles.kinetic_energy() + mass * g * centre(st, 0).z + st.elastic_energy,
+            force,
+            st.particles.position[0].x,
+        )
     };
     let (e0, mut last_force, _) = advance(&mut s);
     let mut run = FoldCrossing { energy_drift: 0.0, force_change: 0.0, impacts: 0, furthest: 0.0, back: 0.0 };
@@ -393,8 +396,7 @@ fn roll_over_a_fold(
         s.step(&mut totals).expect("no blow-up");
         let force = s.wall_forces()[0].as_dvec3();
         let st = s.state();
-        let p =
-            st.particles.position[0].truncate().as_dvec3() + st.particles.position_residual[0].truncate().as_dvec3();
+        let p = centre(st, 0);
         let energy =
             st.particles.kinetic_energy() - mass * (g[0] * p.x + g[2] * p.z) + st.elastic_energy + totals.wall_sliding;
         let e0 = *e0.get_or_insert(energy);
@@ -526,10 +528,13 @@ fn rock_in_trough(law: Law, rc: f64, segments: usize, friction: f64, seconds: f6
     let (r, g) = (RADIUS as f64, 9.81);
     let mass = sphere(Vec3::ZERO, RADIUS, Vec3::ZERO).mass as f64;
     let angle = ((14.5f64.to_radians() / facet).floor() + 0.5) * facet;
-    let centre = surface - r + resting.overlap;
-    let start =
-        sphere(Vec3::new((centre * angle.sin()) as f32, 0.0005, (-centre * angle.cos()) as f32), RADIUS, Vec3::ZERO);
-    let release = mass * g * centre * (1.0 - angle.cos());
+    let from_axis = surface - r + resting.overlap;
+    let start = sphere(
+        Vec3::new((from_axis * angle.sin()) as f32, 0.0005, (-from_axis * angle.cos()) as f32),
+        RADIUS,
+        Vec3::ZERO,
+    );
+    let release = mass * g * from_axis * (1.0 - angle.cos());
     let mut s = stepper(&world, &[start], 1);
     let mut totals = granflow::record::Totals::default();
     let dt = world.timing.dt;
@@ -537,8 +542,11 @@ fn rock_in_trough(law: Law, rc: f64, segments: usize, friction: f64, seconds: f6
         s.step(&mut totals).expect("no blow-up");
         let along = s.wall_forces()[0].y.abs() as f64;
         let st = s.state();
-        let z = st.particles.position[0].z as f64 + st.particles.position_residual[0].z as f64;
-        (st.particles.kinetic_energy() + mass * g * z + st.elastic_energy, along, st.particles.velocity[0].x as f64)
+        (
+            st.particles.kinetic_energy() + mass * g * centre(st, 0).z + st.elastic_energy,
+            along,
+            st.particles.velocity[0].x as f64,
+        )
     };
     let (e0, _, mut v_before) = energy(&mut s);
     let (mut drift, mut along, mut turns) = (0.0f64, 0.0f64, Vec::new());
@@ -667,14 +675,9 @@ fn a_sphere_crossing_mesh_edges_moves_as_on_a_plane() {
                 triangles
                     .extend(s.state().particles.wall_contacts.iter().map(|c| c.primitive).filter(|&p| p != u32::MAX));
             }
-            let p = &s.state().particles;
-            (
-                p.position[0].truncate().as_dvec3() + p.position_residual[0].truncate().as_dvec3(),
-                p.velocity[0].truncate(),
-                p.angular_velocity[0].truncate(),
-                totals.impacts,
-                triangles,
-            )
+            let st = s.state();
+            let p = &st.particles;
+            (centre(st, 0), p.velocity[0].truncate(), p.angular_velocity[0].truncate(), totals.impacts, triangles)
         };
         let (x_plane, v_plane, w_plane, impacts_plane, _) = run(floor_plane());
         let (x_mesh, v_mesh, w_mesh, impacts_mesh, triangles) = run(mesh_wall(stl));

@@ -63,6 +63,12 @@ pub fn resting_on_wall(world: &World, force: f64, radius: f64) -> Resting {
     Resting { overlap, stiffness: n.stiffness as f64, elastic_energy: n.elastic_energy as f64 }
 }
 
+/// The full centre of particle `i`: its f32 centre plus the residual the steppers carry, in f64.
+pub fn centre(s: &SimState, i: usize) -> glam::DVec3 {
+    let p = &s.particles;
+    p.position[i].truncate().as_dvec3() + p.position_residual[i].truncate().as_dvec3()
+}
+
 /// A case with one particle material `m` and one wall material `w` (same values), no fill.
 pub fn base_case(material: Value, gravity: [f64; 3], walls: Value, time_step_fraction: f64) -> Value {
     json!({
