@@ -24,12 +24,25 @@ fn mass() -> f64 {
     2500.0 * 4.0 / 3.0 * std::f64::consts::PI * (RADIUS as f64).powi(3)
 }
 
+/// The sphere's material and the wall's for the slope tests: alike, with `FRICTION` and `ROLLING`;
+/// or unlike, μ 0.2 and μ_r 0.05 on a wall of μ 0.4 and μ_r 0.15, whose pair takes the means
+/// (case-format.md, "How a material pair is resolved"), which are again `FRICTION` and `ROLLING`.
+const PAIRINGS: [Pairing; 2] = [
+    ("alike", |law| [law.material(0.5, FRICTION, ROLLING), law.material(0.5, FRICTION, ROLLING)]),
+    ("unlike", |law| [law.material(0.5, 0.2, 0.05), law.material(0.5, 0.4, 0.15)]),
+];
+
+/// A pairing's name and its [sphere, wall] materials for a law.
+type Pairing = (&'static str, fn(Law) -> [serde_json::Value; 2]);
+
 /// Acceleration down a slope of α degrees, by least squares on v(t) over [0.05, 0.2] s, and the
 /// displacement over the whole run.
-fn slope(law: Law, alpha_deg: f64) -> (f64, f64) {
+fn slope([sphere_material, wall_material]: [serde_json::Value; 2], alpha_deg: f64) -> (f64, f64) {
     let a = alpha_deg.to_radians();
     let gravity = [G * a.sin(), 0.0, -G * a.cos()];
-    let world = world(&base_case(law.material(0.5, FRICTION, ROLLING), gravity, floor_plane(), 0.02));
+    let mut case = base_case(sphere_material, gravity, floor_plane(), 0.02);
+    case["wall_materials"]["w"] = wall_material;
+    let world = world(&case);
     let settled = RADIUS as f64 - resting_on_wall(&world, mass() * G * a.cos(), RADIUS as f64).overlap;
     let mut s = stepper(&world, &[sphere(Vec3::new(0.0, 0.0, settled as f32), RADIUS, Vec3::ZERO)], 1);
     let dt = world.timing.dt;
@@ -54,28 +67,30 @@ fn slope(law: Law, alpha_deg: f64) -> (f64, f64) {
 #[test]
 fn at_rest_below_the_rolling_friction_angle() {
     let alpha = 0.8 * ROLLING.atan().to_degrees();
-    for law in LAWS {
-        let (accel, displacement) = slope(law, alpha);
+    for (law, (pairing, materials)) in LAWS.into_iter().flat_map(|law| PAIRINGS.map(|p| (law, p))) {
+        let (accel, displacement) = slope(materials(law), alpha);
         // Free rolling would cover ½ (5/7) g sin α t² = 11 mm in 0.2 s; held, it moves by the
         // spring's wind-up only.
         let free = 0.5 * 5.0 / 7.0 * G * alpha.to_radians().sin() * 0.04;
         println!(
-            "{law:?}, α = {alpha:.2}°: a = {accel:.3e} m/s², displacement {displacement:.3e} m (free rolling {free:.3e} m)"
+            "{law:?}, {pairing}, α = {alpha:.2}°: a = {accel:.3e} m/s², displacement {displacement:.3e} m \
+             (free rolling {free:.3e} m)"
         );
-        assert!(displacement.abs() < 1e-3 * free, "{law:?}: crept {displacement} m");
-        assert!(accel.abs() < 1e-3 * G, "{law:?}: a = {accel}");
+        assert!(displacement.abs() < 1e-3 * free, "{law:?}, {pairing}: crept {displacement} m");
+        assert!(accel.abs() < 1e-3 * G, "{law:?}, {pairing}: a = {accel}");
     }
 }
 
-/// With either law, the acceleration down a slope of `alpha` degrees is `expected` within 1 %.
+/// With either law and either pairing of materials, the acceleration down a slope of `alpha`
+/// degrees is `expected` within 1 %.
 fn accelerates_as(alpha: f64, expected: f64, regime: &str) {
-    for law in LAWS {
-        let (accel, _) = slope(law, alpha);
+    for (law, (pairing, materials)) in LAWS.into_iter().flat_map(|law| PAIRINGS.map(|p| (law, p))) {
+        let (accel, _) = slope(materials(law), alpha);
         println!(
-            "{law:?}, α = {alpha}°: {regime} a = {accel:.5} m/s², theory {expected:.5} ({:+.3} %)",
+            "{law:?}, {pairing}, α = {alpha}°: {regime} a = {accel:.5} m/s², theory {expected:.5} ({:+.3} %)",
             (accel / expected - 1.0) * 100.0
         );
-        assert!(rel(accel, expected) < 0.01, "{law:?} at {alpha}°");
+        assert!(rel(accel, expected) < 0.01, "{law:?}, {pairing} at {alpha}°");
     }
 }
 
