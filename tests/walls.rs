@@ -506,6 +506,8 @@ struct Rocking {
     turns: Vec<f64>,
     /// The work of sliding at the wall, as a fraction of m g h.
     sliding: f64,
+    /// The release angle from the bottom and the centre's distance from the axis there.
+    release: (f64, f64),
     world: std::sync::Arc<granflow::world::World>,
     start: granflow::world::particles::NewParticle,
 }
@@ -560,7 +562,7 @@ fn rock_in_trough(law: Law, rc: f64, segments: usize, friction: f64, seconds: f6
         }
         v_before = v;
     }
-    Rocking { drift, along, turns, sliding: totals.wall_sliding / release, world, start }
+    Rocking { drift, along, turns, sliding: totals.wall_sliding / release, release: (angle, from_axis), world, start }
 }
 
 #[test]
@@ -643,6 +645,88 @@ fn a_sphere_rolling_in_a_finely_tessellated_trough_keeps_its_energy_and_period()
             let steps = (0.1 / rocking.world.timing.dt) as usize;
             assert_gpu_follows_cpu(&rocking.world, rocking.start, steps, label, 0.1);
         }
+    }
+}
+
+/// Rigid-body theory of a sphere released at rest at angle `theta0` from the bottom of a
+/// cylinder, its centre on a circle of radius `l` (the cylinder's less the sphere's), with Coulomb
+/// friction `mu`: with the slip s = l θ' + r φ' of the contact point (φ the sphere's turn),
+/// m l θ'' = −m g sin θ + F and I φ'' = r F, so s' = −g sin θ + 3.5 F / m; the normal force is
+/// N = m (g cos θ + l θ'²). Sticking needs F = m g sin θ / 3.5 within μ N, else F = −μ N sign(s).
+/// Integrated by symplectic Euler in f64 at `dt`, a sign change of the slip within a step taken
+/// as its end. Returns the work of sliding over `seconds` as a fraction of the release energy
+/// m g l (1 − cos θ0), and the times θ' changes sign.
+fn rigid_body_slide_in_a_cylinder(l: f64, mu: f64, theta0: f64, seconds: f64, dt: f64) -> (f64, Vec<f64>) {
+    let g = 9.81;
+    let (mut theta, mut theta_rate, mut slip, mut sliding) = (theta0, 0.0f64, 0.0f64, 0.0f64);
+    let mut turns = Vec::new();
+    for k in 0..(seconds / dt) as usize {
+        let normal = g * theta.cos() + l * theta_rate * theta_rate;
+        let sticking = theta.sin() * g / 3.5;
+        // Forces per unit mass.
+        let force = if slip == 0.0 && sticking.abs() <= mu * normal {
+            sticking
+        } else if slip == 0.0 {
+            mu * normal * sticking.signum()
+        } else {
+            -mu * normal * slip.signum()
+        };
+        let rate_before = theta_rate;
+        theta_rate += (-g * theta.sin() + force) / l * dt;
+        let slip_after =
+            if slip == 0.0 && force == sticking { 0.0 } else { slip + (-g * theta.sin() + 3.5 * force) * dt };
+        sliding += (force * 0.5 * (slip + slip_after)).abs() * dt;
+        slip = if slip * slip_after < 0.0 { 0.0 } else { slip_after };
+        theta += theta_rate * dt;
+        if rate_before != 0.0 && rate_before * theta_rate <= 0.0 {
+            turns.push((k as f64 + 1.0 - theta_rate / (theta_rate - rate_before)) * dt);
+        }
+    }
+    (sliding / (g * l * (1.0 - theta0.cos())), turns)
+}
+
+/// A sphere sliding with friction across a curved mesh: released at rest 14.5° up a trough of
+/// R_c = 10 r with μ = 0.02 (e = 1, `fold_material`), it slides (sticking would need
+/// tan θ / 3.5 = 0.074 of the normal force), spins up, sticks near the bottom where
+/// tan θ < 3.5 μ and slides again, for 1 s. On the 100 mm strips of 1° facets, their friction
+/// shared across each fold, as in the analytic drum of that radius, the work of sliding (83 % of
+/// m g h by then) equals rigid-body theory's (`rigid_body_slide_in_a_cylinder` at 10⁻⁷ s) within
+/// 1 %, and each of the four turns comes within 5×10⁻³ of the period 2π sqrt(l / g) of theory's
+/// (the contact's compliance and the facets' kicks to the undamped normal oscillation shift
+/// where it sticks: measured up to 3.9×10⁻³ on the strips, 1.3×10⁻³ in the drum); linear and
+/// Hertz, in the drum and on the strips. The energy it lost is the sliding work within 10⁻³ of
+/// m g h.
+#[test]
+fn a_sphere_sliding_in_a_finely_tessellated_trough_loses_what_rigid_body_theory_says() {
+    let (r, g, mu) = (RADIUS as f64, 9.81, 0.02);
+    let runs = [
+        (Law::Linear, "drum", 0),
+        (Law::Linear, "mesh, 100 mm strips", 1),
+        (Law::Hertz, "drum", 0),
+        (Law::Hertz, "mesh, 100 mm strips", 1),
+    ];
+    for (law, trough, segments) in runs {
+        let rc = 10.0 * r;
+        let label = format!("{law:?}, {trough}");
+        let rocking = rock_in_trough(law, rc, segments, mu, 1.0);
+        let (angle, from_axis) = rocking.release;
+        let (sliding, turns) = rigid_body_slide_in_a_cylinder(from_axis, mu, angle, 1.0, 1e-7);
+        let period = std::f64::consts::TAU * (from_axis / g).sqrt();
+        let worst_turn = turns.iter().zip(&rocking.turns).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max) / period;
+        // The energy only falls here, so its largest drift is what it lost by the end.
+        let unaccounted = rocking.drift - rocking.sliding;
+        println!(
+            "{label}: sliding work {:.5e} of m g h, rigid-body theory {sliding:.5e} ({:+.2e}); {} turns, theory {}: \
+             largest difference {worst_turn:.2e} of the period; energy lost less the sliding work {unaccounted:.2e}",
+            rocking.sliding,
+            rocking.sliding / sliding - 1.0,
+            rocking.turns.len(),
+            turns.len(),
+        );
+        assert!(unaccounted.abs() < 1e-3, "{label}: {unaccounted:.2e} of m g h lost but not to sliding");
+        assert_eq!(rocking.turns.len(), turns.len(), "{label}: turns {:?} against {turns:?}", rocking.turns);
+        assert!(rel(rocking.sliding, sliding) < 0.01, "{label}: sliding work {} of m g h", rocking.sliding);
+        assert!(worst_turn < 5e-3, "{label}: a turn {worst_turn:.2e} of the period off");
     }
 }
 
