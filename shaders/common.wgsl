@@ -73,6 +73,13 @@ struct WallPrimitive {
     _pad0: u32,
     angular_velocity: vec3<f32>,
     _pad1: u32,
+    normal: vec3<f32>,
+    _pad2: u32,
+}
+
+struct CellPlane {
+    anchor: vec3<f32>,
+    offset: f32,
 }
 
 struct ContactSlot {

@@ -23,7 +23,8 @@
 // Particle-particle tables (num_materials²) followed by particle-wall tables (num_materials × num_wall_materials).
 @group(0) @binding(15) var<storage, read> contact_tables: array<ContactParams>;
 @group(0) @binding(16) var<storage, read> primitives: array<WallPrimitive>;
-// Packed by `gpu::contact_pass::pack_wall_cells`: [cell offsets (cells + 1)..., primitives...].
+// Packed by `gpu::contact_pass::pack_wall_cells`: [cell offsets (cells + 1)..., primitives...,
+// their cell planes (4 words each)...].
 @group(0) @binding(17) var<storage, read> wall_cells: array<u32>;
 // What the f32 centres cannot hold (integrate.wgsl `drift`): contacts are measured between the full centres.
 @group(0) @binding(18) var<storage, read> position_residual: array<vec4<f32>>;
@@ -128,8 +129,9 @@ struct Touch {
 }
 
 // The closest point of a primitive to the full centre (x plus residual) when it lies within `radius`
-// (the sphere, or a bridge's reach): its offset from the centre, solved with the centre as origin.
-fn touching_point(prim: WallPrimitive, x: vec3<f32>, residual: vec3<f32>, radius: f32) -> Touch {
+// (the sphere, or a bridge's reach): its offset from the centre, solved with the centre as origin;
+// a face or plane at the centre's foot on its plane about the cell (the CPU's touching_point).
+fn touching_point(prim: WallPrimitive, plane: CellPlane, x: vec3<f32>, residual: vec3<f32>, radius: f32) -> Touch {
     let a = (prim.a - x) - residual;
     var offset: vec3<f32>;
     var feature = FEATURE_FACE;
@@ -138,11 +140,15 @@ fn touching_point(prim: WallPrimitive, x: vec3<f32>, residual: vec3<f32>, radius
         let cp = closest_point_on_triangle(origin, a, (prim.b - x) - residual, (prim.c - x) - residual);
         offset = cp.point;
         feature = cp.feature;
+        if feature == FEATURE_FACE {
+            offset = prim.normal * -distance_from_plane(prim.normal, plane, x, residual);
+        }
     } else if prim.kind == PRIMITIVE_PLANE {
-        if dot(a, prim.b) >= 0.0 {
+        let distance = distance_from_plane(prim.b, plane, x, residual);
+        if distance <= 0.0 {
             return Touch(vec3<f32>(0.0), 0u, false);
         }
-        offset = closest_point_on_plane(origin, a, prim.b);
+        offset = prim.b * -distance;
     } else {
         let cp = closest_point_on_cylinder(origin, a, (prim.b - x) - residual, prim.c.x, prim.c.y > 0.5);
         if !cp.found {
@@ -467,12 +473,17 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
     var candidates: array<WallCandidate, 16>;
     var found = 0u;
     let home_cell = linear_index(home);
-    let items_base = params.grid_dims.x * params.grid_dims.y * params.grid_dims.z + 1u;
-    let first_here = items_base + wall_cells[home_cell];
-    let n_here = wall_cells[home_cell + 1u] - wall_cells[home_cell];
+    let num_cells = params.grid_dims.x * params.grid_dims.y * params.grid_dims.z;
+    let items_base = num_cells + 1u;
+    let planes_base = items_base + wall_cells[num_cells];
+    let first_here = wall_cells[home_cell];
+    let n_here = wall_cells[home_cell + 1u] - first_here;
     for (var q = 0u; q < n_here; q += 1u) {
-        let p = wall_cells[first_here + q];
-        let touch = touching_point(primitives[p], x, residual, radius + bridge_reach);
+        let p = wall_cells[items_base + first_here + q];
+        let word = planes_base + 4u * (first_here + q);
+        let anchor = vec3<f32>(bitcast<f32>(wall_cells[word]), bitcast<f32>(wall_cells[word + 1u]), bitcast<f32>(wall_cells[word + 2u]));
+        let plane = CellPlane(anchor, bitcast<f32>(wall_cells[word + 3u]));
+        let touch = touching_point(primitives[p], plane, x, residual, radius + bridge_reach);
         if !touch.found {
             continue;
         }

@@ -76,8 +76,10 @@ fn closest_point_on_triangle(p: vec3<f32>, a_in: vec3<f32>, b_in: vec3<f32>, c_i
     return ClosestPoint(a + ab * v + ac * w, FEATURE_FACE);
 }
 
-fn closest_point_on_plane(p: vec3<f32>, point: vec3<f32>, normal: vec3<f32>) -> vec3<f32> {
-    return p - normal * dot(p - point, normal);
+// Signed distance of the full centre (x plus residual) from a face or plane along its unit normal,
+// from its plane about the sphere's cell (the CPU's physics::wall_geometry::distance_from_plane).
+fn distance_from_plane(normal: vec3<f32>, plane: CellPlane, x: vec3<f32>, residual: vec3<f32>) -> f32 {
+    return dot(normal, (x - plane.anchor) + residual) - plane.offset;
 }
 
 // The closest point to p of a finite cylinder: a solid roll (`inside` false) or a drum, an open

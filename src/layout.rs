@@ -125,6 +125,23 @@ pub struct WallPrimitive {
     /// Angular velocity of a rotating cylinder about its axis [rad/s] (vector along the axis).
     pub angular_velocity: [f32; 3],
     pub _pad1: u32,
+    /// Triangle: unit normal, (b − a) × (c − a) normalised in f64 (`walls::unit_normal`), the
+    /// direction its `CellPlane` offsets are measured along.
+    pub normal: [f32; 3],
+    pub _pad2: u32,
+}
+
+/// A triangle's or a plane's plane as held about one grid cell, for the particles of that cell
+/// (`walls::bin_walls`; one per item of the wall cell lists, zero for a cylinder): the signed
+/// distance of a point y from the plane is n·(y − anchor) − offset. The anchor is the cell's
+/// centre, and `offset` = n·(a − anchor) is computed in f64 with the exact normal, so the
+/// distance of a sphere in the cell is resolved as f32 resolves lengths of the cell's size,
+/// however far the primitive's vertices or point lie (physics.md, section 8). Mirrors `CellPlane`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct CellPlane {
+    pub anchor: [f32; 3],
+    pub offset: f32,
 }
 
 /// Per-particle history of one particle-particle contact, keyed by the partner's persistent id.

@@ -35,7 +35,7 @@ use granflow::gpu::loop_budget::{
 use granflow::grid::neighbours::NeighbourList;
 use granflow::grid::{self, CellLists, GridSpec};
 use granflow::layout::*;
-use granflow::physics::wall_geometry::{closest_point_on_plane, closest_point_on_triangle};
+use granflow::physics::wall_geometry::closest_point_on_triangle;
 use granflow::world::World;
 use granflow::world::particles::{Particles, occupied};
 use granflow::world::sizes::Rng;
@@ -394,7 +394,8 @@ fn modelled_passes(world: &World, p: &Particles, cells: &CellLists, lanes: std::
                     if (x - Vec3::from(prim.a)).dot(prim.b.into()) <= 0.0 {
                         continue;
                     }
-                    (closest_point_on_plane(x.into(), prim.a.into(), prim.b.into()).into(), FEATURE_FACE)
+                    let normal = Vec3::from(prim.b);
+                    (x - normal * (x - Vec3::from(prim.a)).dot(normal), FEATURE_FACE)
                 }
                 _ => panic!("the model handles triangles and planes"),
             };

@@ -17,17 +17,17 @@
 //! the store's, which stalled the pass on its store buffer. The GPU ping-pongs both kinds of
 //! rows and writes the same lengths into its summaries.
 
-use crate::grid::CellLists;
 use crate::grid::neighbours::NeighbourList;
 use crate::layout::*;
 use crate::physics::capillary::{bridge_share, capillary_force, rupture_distance, viscous_bridge_force};
 use crate::physics::wall_geometry::{
-    TriangleContact, closest_point_on_cylinder, closest_point_on_plane, closest_point_on_triangle,
+    TriangleContact, closest_point_on_cylinder, closest_point_on_triangle, distance_from_plane,
     distance_to_cylinder_solid, is_duplicate_contact, lies_on_triangle, same_point_tolerance, shared_wedge_point,
 };
 use crate::physics::{NormalContact, normal_force, rolling_torque, tangential_force};
 use crate::world::World;
 use crate::world::particles::{Particles, liquid_given_to, occupied, sphere_inertia};
+use crate::world::walls::WallSet;
 use glam::{Vec3A, Vec4};
 
 /// The vector part of a `Vec4` (position, velocity, angular velocity) in a SIMD register: the
@@ -65,7 +65,7 @@ pub struct ContactInputs<'a> {
     pub can_bridge: bool,
     pub wall_table: &'a [ContactParams],
     pub primitives: &'a [WallPrimitive],
-    pub wall_cells: &'a CellLists,
+    pub walls: &'a WallSet,
 }
 
 impl<'a> ContactInputs<'a> {
@@ -94,7 +94,7 @@ impl<'a> ContactInputs<'a> {
             can_bridge: world.contacts.particles_can_bridge(),
             wall_table: &world.contacts.wall,
             primitives: &world.walls.primitives,
-            wall_cells: &world.walls.wall_cells,
+            walls: &world.walls,
         }
     }
 
@@ -235,22 +235,37 @@ fn wall_velocity(prim: &WallPrimitive, q: Vec3A) -> Vec3A {
 /// when it lies within `radius` (the sphere's, or the reach of a bridge): its offset from the
 /// centre, and the feature. The geometry is solved with the centre as origin, the points of the
 /// primitive moved there first ((q - x) - residual, exact for a point near x by Sterbenz's
-/// lemma), so an overlap far below the resolution of the coordinates is still measured.
-fn touching_point(prim: &WallPrimitive, x: Vec3A, residual: Vec3A, radius: f32) -> Option<(Vec3A, u32)> {
+/// lemma), so an overlap far below the resolution of the coordinates is still measured. A face
+/// or a plane is met at the foot of the centre on its `plane` about the cell (`CellPlane`),
+/// which resolves the distance wherever the vertices are: moved from a metre away, a vertex
+/// brings the rounding of that distance, 6e-8 m, into the overlap, changing as x moves.
+fn touching_point(
+    prim: &WallPrimitive,
+    plane: &CellPlane,
+    x: Vec3A,
+    residual: Vec3A,
+    radius: f32,
+) -> Option<(Vec3A, u32)> {
     let from_centre = |q: [f32; 3]| (Vec3A::from(q) - x) - residual;
     let a = from_centre(prim.a);
     let (offset, feature) = match prim.kind {
         PRIMITIVE_TRIANGLE => {
             let cp = closest_point_on_triangle(Vec3A::ZERO, a, from_centre(prim.b), from_centre(prim.c));
-            (cp.point, cp.feature)
+            if cp.feature == FEATURE_FACE {
+                let normal = Vec3A::from(prim.normal);
+                (normal * -distance_from_plane(normal, plane, x, residual), FEATURE_FACE)
+            } else {
+                (cp.point, cp.feature)
+            }
         }
         PRIMITIVE_PLANE => {
             // One-sided: a centre behind the plane has gone through it.
             let normal = Vec3A::from(prim.b);
-            if a.dot(normal) >= 0.0 {
+            let distance = distance_from_plane(normal, plane, x, residual);
+            if distance <= 0.0 {
                 return None;
             }
-            (closest_point_on_plane(Vec3A::ZERO, a, normal), FEATURE_FACE)
+            (normal * -distance, FEATURE_FACE)
         }
         _ => {
             let inside = prim.c[1] > 0.5;
@@ -443,7 +458,7 @@ struct Body {
 fn select_wall_contacts(
     inp: &ContactInputs,
     body: &Body,
-    wall_cell: &[u32],
+    (wall_cell, wall_planes): (&[u32], &[CellPlane]),
     old_row: &[WallContactSlot],
     w: &mut WallScratch,
     new_bridge_shares: &mut f32,
@@ -476,9 +491,9 @@ fn select_wall_contacts(
         .map(|s| rupture_distance(s.bridge_volume, wall_table(&inp.primitives[s.primitive as usize]).contact_angle))
         .fold(0.0f32, f32::max);
     let mut found = 0usize;
-    for &p in wall_cell {
-        if let Some((offset, feature)) = touching_point(&inp.primitives[p as usize], x, residual, radius + bridge_reach)
-        {
+    for (&p, plane) in wall_cell.iter().zip(wall_planes) {
+        let prim = &inp.primitives[p as usize];
+        if let Some((offset, feature)) = touching_point(prim, plane, x, residual, radius + bridge_reach) {
             let point = x + offset;
             let cand = WallCandidate { distance2: offset.length_squared(), feature, primitive: p, point, offset };
             if found == MAX_WALL_CANDIDATES {
@@ -1099,9 +1114,9 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
 
     // Wall contacts (`select_wall_contacts`), skipped where no primitive is binned to the cell and
     // no wall contact is held.
-    let wall_cell = inp.wall_cells.cell(inp.home_cells[i]);
+    let wall_cell = inp.walls.cell_entries(inp.home_cells[i]);
     let body = Body { x, residual, v, omega, radius, mass, material };
-    let n_accepted = if wall_held > 0 || !wall_cell.is_empty() {
+    let n_accepted = if wall_held > 0 || !wall_cell.0.is_empty() {
         let old_row = &out.wall_contacts[..wall_held];
         select_wall_contacts(inp, &body, wall_cell, old_row, walls, &mut new_bridge_shares, &mut summary)
     } else {

@@ -9,13 +9,15 @@ use crate::world::particles::Particles;
 use anyhow::Result;
 use glam::Vec4;
 
-/// Packs the wall lookup into one buffer: [cell offsets (num_cells + 1)..., primitives...] (one
-/// binding instead of two: lavapipe's GL path has 16).
+/// Packs the wall lookup into one buffer: [cell offsets (num_cells + 1)..., primitives..., their
+/// `CellPlane`s...] (one binding instead of three: lavapipe's GL path has 16).
 pub fn pack_wall_cells(world: &World) -> Vec<u32> {
     let cells = &world.walls.wall_cells;
-    let mut packed = Vec::with_capacity(cells.offsets.len() + cells.items.len());
+    let planes: &[u32] = bytemuck::cast_slice(&world.walls.cell_planes);
+    let mut packed = Vec::with_capacity(cells.offsets.len() + cells.items.len() + planes.len());
     packed.extend_from_slice(&cells.offsets);
     packed.extend_from_slice(&cells.items);
+    packed.extend_from_slice(planes);
     packed
 }
 

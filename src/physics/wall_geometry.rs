@@ -2,7 +2,9 @@
 //! Collision Detection", sec. 5.1.5), and the rule that keeps a flat mesh from counting one
 //! contact twice at shared edges and vertices.
 
-use crate::layout::{FEATURE_DISC, FEATURE_EDGE, FEATURE_FACE, FEATURE_INNER_EDGE, FEATURE_INNER_FACE, FEATURE_VERTEX};
+use crate::layout::{
+    CellPlane, FEATURE_DISC, FEATURE_EDGE, FEATURE_FACE, FEATURE_INNER_EDGE, FEATURE_INNER_FACE, FEATURE_VERTEX,
+};
 use glam::Vec3A;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -74,9 +76,12 @@ pub fn closest_point_on_triangle(p: Vec3A, a: Vec3A, b: Vec3A, c: Vec3A) -> Clos
     ClosestPoint { point: a + ab * v + ac * w, feature: FEATURE_FACE }
 }
 
-/// Closest point of an infinite plane through `point` with unit `normal`.
-pub fn closest_point_on_plane(p: Vec3A, point: Vec3A, normal: Vec3A) -> Vec3A {
-    p - normal * (p - point).dot(normal)
+/// Signed distance of a sphere's full centre (f32 `x` plus `residual`) from a face or plane along
+/// its unit `normal`, from its `plane` about the sphere's cell: n·((x − anchor) + residual) −
+/// offset. The anchor is the cell's centre, so x − anchor is exact (Sterbenz 1974) or of the
+/// cell's size, and the distance is resolved to the rounding of lengths of that size.
+pub fn distance_from_plane(normal: Vec3A, plane: &CellPlane, x: Vec3A, residual: Vec3A) -> f32 {
+    normal.dot((x - Vec3A::from(plane.anchor)) + residual) - plane.offset
 }
 
 /// Closest point to p of a finite cylinder (axis a→b, radius): a solid roll (`inside` false) or a

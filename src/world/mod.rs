@@ -137,7 +137,8 @@ impl World {
     }
 
     pub fn grid_bytes(&self) -> usize {
-        (self.grid.num_cells() + 1) * 4 * 2 + self.walls.wall_cells.items.len() * 4
+        (self.grid.num_cells() + 1) * 4 * 2
+            + self.walls.wall_cells.items.len() * (4 + size_of::<crate::layout::CellPlane>())
     }
 }
 
@@ -493,7 +494,8 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
         wall_material_index: &wall_index,
     };
     let mut wall_set = walls::build(&geometry.walls, &ctx, &mut warnings)?;
-    wall_set.wall_cells = walls::bin_walls(&wall_set.primitives, &grid, (max_radius + bridge_reach) as f32);
+    (wall_set.wall_cells, wall_set.cell_planes) =
+        walls::bin_walls(&wall_set.primitives, &grid, (max_radius + bridge_reach) as f32);
     check_dampers(&kinds, &wall_set.primitives, &contacts, (&material_names, &wall_material_names), dt, file)?;
 
     let mut inflows = Vec::new();
