@@ -77,9 +77,11 @@ struct WallPrimitive {
     _pad2: u32,
 }
 
-struct CellPlane {
+struct CellSurface {
     anchor: vec3<f32>,
     offset: f32,
+    from_axis: vec3<f32>,
+    _pad: u32,
 }
 
 struct ContactSlot {

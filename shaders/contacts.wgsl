@@ -24,8 +24,19 @@
 @group(0) @binding(15) var<storage, read> contact_tables: array<ContactParams>;
 @group(0) @binding(16) var<storage, read> primitives: array<WallPrimitive>;
 // Packed by `gpu::contact_pass::pack_wall_cells`: [cell offsets (cells + 1)..., primitives...,
-// their cell planes (4 words each)...].
+// their cell surfaces (8 words each)...].
 @group(0) @binding(17) var<storage, read> wall_cells: array<u32>;
+
+// The CellSurface packed at `word` of `wall_cells`.
+fn cell_surface(word: u32) -> CellSurface {
+    let anchor = vec3<f32>(wall_word(word), wall_word(word + 1u), wall_word(word + 2u));
+    let from_axis = vec3<f32>(wall_word(word + 4u), wall_word(word + 5u), wall_word(word + 6u));
+    return CellSurface(anchor, wall_word(word + 3u), from_axis, 0u);
+}
+
+fn wall_word(word: u32) -> f32 {
+    return bitcast<f32>(wall_cells[word]);
+}
 // What the f32 centres cannot hold (integrate.wgsl `drift`): contacts are measured between the full centres.
 @group(0) @binding(18) var<storage, read> position_residual: array<vec4<f32>>;
 
@@ -130,8 +141,8 @@ struct Touch {
 
 // The closest point of a primitive to the full centre (x plus residual) when it lies within `radius`
 // (the sphere, or a bridge's reach): its offset from the centre, solved with the centre as origin;
-// a face or plane at the centre's foot on its plane about the cell (the CPU's touching_point).
-fn touching_point(prim: WallPrimitive, plane: CellPlane, x: vec3<f32>, residual: vec3<f32>, radius: f32) -> Touch {
+// a face, plane or curved surface from its surface about the cell (the CPU's touching_point).
+fn touching_point(prim: WallPrimitive, surface: CellSurface, x: vec3<f32>, residual: vec3<f32>, radius: f32) -> Touch {
     let a = (prim.a - x) - residual;
     var offset: vec3<f32>;
     var feature = FEATURE_FACE;
@@ -141,14 +152,14 @@ fn touching_point(prim: WallPrimitive, plane: CellPlane, x: vec3<f32>, residual:
         offset = cp.point;
         feature = cp.feature;
         if feature == FEATURE_FACE {
-            offset = prim.normal * -distance_from_plane(prim.normal, plane, x, residual);
+            offset = prim.normal * -distance_from_plane(prim.normal, surface, x, residual);
         }
     } else if prim.kind == PRIMITIVE_PLANE {
-        let distance = distance_from_plane(prim.b, plane, x, residual);
+        let distance = distance_from_plane(prim.normal, surface, x, residual);
         if distance <= 0.0 {
             return Touch(vec3<f32>(0.0), 0u, false);
         }
-        offset = prim.b * -distance;
+        offset = prim.normal * -distance;
     } else {
         let cp = closest_point_on_cylinder(origin, a, (prim.b - x) - residual, prim.c.x, prim.c.y > 0.5);
         if !cp.found {
@@ -156,6 +167,10 @@ fn touching_point(prim: WallPrimitive, plane: CellPlane, x: vec3<f32>, residual:
         }
         offset = cp.point;
         feature = cp.feature;
+        if feature == FEATURE_FACE || feature == FEATURE_INNER_FACE {
+            let axis_offset = offset_from_axis(prim.normal, prim.c.x, surface, x, residual);
+            offset = axis_offset.outwards * -axis_offset.gap;
+        }
     }
     return Touch(offset, feature, dot(offset, offset) < radius * radius);
 }
@@ -475,15 +490,12 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
     let home_cell = linear_index(home);
     let num_cells = params.grid_dims.x * params.grid_dims.y * params.grid_dims.z;
     let items_base = num_cells + 1u;
-    let planes_base = items_base + wall_cells[num_cells];
+    let surfaces_base = items_base + wall_cells[num_cells];
     let first_here = wall_cells[home_cell];
     let n_here = wall_cells[home_cell + 1u] - first_here;
     for (var q = 0u; q < n_here; q += 1u) {
         let p = wall_cells[items_base + first_here + q];
-        let word = planes_base + 4u * (first_here + q);
-        let anchor = vec3<f32>(bitcast<f32>(wall_cells[word]), bitcast<f32>(wall_cells[word + 1u]), bitcast<f32>(wall_cells[word + 2u]));
-        let plane = CellPlane(anchor, bitcast<f32>(wall_cells[word + 3u]));
-        let touch = touching_point(primitives[p], plane, x, residual, radius + bridge_reach);
+        let touch = touching_point(primitives[p], cell_surface(surfaces_base + 8u * (first_here + q)), x, residual, radius + bridge_reach);
         if !touch.found {
             continue;
         }

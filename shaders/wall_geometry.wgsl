@@ -78,8 +78,26 @@ fn closest_point_on_triangle(p: vec3<f32>, a_in: vec3<f32>, b_in: vec3<f32>, c_i
 
 // Signed distance of the full centre (x plus residual) from a face or plane along its unit normal,
 // from its plane about the sphere's cell (the CPU's physics::wall_geometry::distance_from_plane).
-fn distance_from_plane(normal: vec3<f32>, plane: CellPlane, x: vec3<f32>, residual: vec3<f32>) -> f32 {
-    return dot(normal, (x - plane.anchor) + residual) - plane.offset;
+fn distance_from_plane(normal: vec3<f32>, surface: CellSurface, x: vec3<f32>, residual: vec3<f32>) -> f32 {
+    return dot(normal, (x - surface.anchor) + residual) - surface.offset;
+}
+
+struct AxisOffset {
+    outwards: vec3<f32>,
+    gap: f32,
+}
+
+// The direction of the full centre's offset from a cylinder's axis and its distance ρ − R from the
+// curved surface, from the cylinder's surface about the sphere's cell
+// (the CPU's physics::wall_geometry::offset_from_axis).
+fn offset_from_axis(axis: vec3<f32>, radius: f32, surface: CellSurface, x: vec3<f32>, residual: vec3<f32>) -> AxisOffset {
+    let d = (x - surface.anchor) + residual;
+    let across = d - axis * dot(d, axis);
+    let w = surface.from_axis;
+    let rho = w + across;
+    let power = surface.offset + dot(w * 2.0 + across, across);
+    let length = sqrt(dot(rho, rho));
+    return AxisOffset(rho / length, power / (length + radius));
 }
 
 // The closest point to p of a finite cylinder: a solid roll (`inside` false) or a drum, an open

@@ -125,23 +125,30 @@ pub struct WallPrimitive {
     /// Angular velocity of a rotating cylinder about its axis [rad/s] (vector along the axis).
     pub angular_velocity: [f32; 3],
     pub _pad1: u32,
-    /// Triangle: unit normal, (b − a) × (c − a) normalised in f64 (`walls::unit_normal`), the
-    /// direction its `CellPlane` offsets are measured along.
+    /// Unit normal of a triangle, (b − a) × (c − a) normalised in f64, or of a plane (b); a
+    /// cylinder's unit axis, (b − a) / |b − a| (`walls::unit_normal`, rounded to f32): the
+    /// direction its `CellSurface` is held along.
     pub normal: [f32; 3],
     pub _pad2: u32,
 }
 
-/// A triangle's or a plane's plane as held about one grid cell, for the particles of that cell
-/// (`walls::bin_walls`; one per item of the wall cell lists, zero for a cylinder): the signed
-/// distance of a point y from the plane is n·(y − anchor) − offset. The anchor is the cell's
-/// centre, and `offset` = n·(a − anchor) is computed in f64 with the exact normal, so the
-/// distance of a sphere in the cell is resolved as f32 resolves lengths of the cell's size,
-/// however far the primitive's vertices or point lie (physics.md, section 8). Mirrors `CellPlane`.
+/// A triangle's, plane's or cylinder's surface as held about one grid cell, for the particles of
+/// that cell (`walls::bin_walls`; one per item of the wall cell lists). Its lengths are measured
+/// from the cell's centre and computed in f64 at set-up, so a sphere in the cell meets the surface
+/// to the rounding of lengths of the cell's size, however far the primitive's vertices, point or
+/// axis lie (physics.md, section 7). Face or plane: the signed distance of a point y is
+/// n·(y − anchor) − offset. Cylinder: with d⊥ the part of y − anchor across the axis, y's
+/// distance ρ from the axis has ρ² − R² = offset + (2 from_axis + d⊥)·d⊥. Mirrors `CellSurface`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct CellPlane {
+pub struct CellSurface {
+    /// The cell's centre.
     pub anchor: [f32; 3],
+    /// Face or plane: n·(a − anchor). Cylinder: |from_axis|² − R².
     pub offset: f32,
+    /// Cylinder: the anchor's offset from the axis, across it (zero for faces and planes).
+    pub from_axis: [f32; 3],
+    pub _pad: u32,
 }
 
 /// Per-particle history of one particle-particle contact, keyed by the partner's persistent id.

@@ -172,22 +172,61 @@ fn free_fall_gains_every_kick_at_a_short_time_step() {
     assert!(ends.windows(2).all(|w| w[0] == w[1]), "the GPU's centre, velocity and residuals equal the CPU's");
 }
 
-/// A 15 mm lump of a stiff material (linear k_n = 10⁷ N/m) sliding frictionless down a plate
-/// tilted by 30°, 2 m square: as two triangles, and as an infinite plane through the plate's
-/// corner, 1.4 m away. It rests 3.1×10⁻⁸ m deep (m g cos α / k_n). The faces are met from their
-/// planes about the lump's grid cell (`CellPlane`), so the overlap is resolved as lengths of the
-/// cell's size are (3 cm: a unit in the last place is 1.9×10⁻⁹ m, 6 % of the overlap, and the
-/// distance takes a few such roundings): over 18,000 steps the normal force stays within 25 % of
-/// m g cos α (measured 8.0 % and 10.6 %) and averages it within 10⁻³ (measured 1.5×10⁻⁵); the
-/// GPU ends the first 2,000 steps in the CPU's state. Before, the face was solved from the
-/// vertices moved to the centre, and the plane from its point moved there, each bringing the
+/// A 15 mm lump of the quick-start chute's stiffness (linear k_n = 10⁷ N/m) sliding frictionless
+/// over a wall: started pressed on it at its static overlap, settled for 2,000 steps, in which the
+/// GPU must end in the CPU's state, then slid on by the CPU for 18,000 steps. Returns the largest
+/// deviation of the normal force (along `normal`, from the wall) from `pressing`, its mean deviation
+/// and how far the lump moved along `along`.
+fn slide_a_stiff_lump(
+    wall: Value,
+    domain: Value,
+    start: glam::DVec3,
+    velocity: Vec3,
+    normal: glam::DVec3,
+    pressing_fraction: f64,
+    along: glam::DVec3,
+) -> (f64, f64, f64) {
+    let (r, stiffness) = (0.015f32, 1e7);
+    let mut case = base_case(linear_material(stiffness, 0.5, 0.0, 0.0), [0.0, 0.0, -9.81], wall, 0.02);
+    case["domain"] = domain;
+    case["particle_sets"][0]["size"]["diameter"] = json!(2.0 * r);
+    let world = world(&case);
+    let lump = sphere(Vec3::ZERO, r, velocity);
+    let pressing = lump.mass as f64 * 9.81 * pressing_fraction;
+    let centre_at = start + normal * (r as f64 - pressing / stiffness);
+    let lump = NewParticle { position: centre_at.as_vec3(), ..lump };
+    let mut ends = Vec::new();
+    let mut all = steppers(&world, &[lump]);
+    for (_, stepper) in &mut all {
+        run(stepper.as_mut(), 2_000, |_| {});
+        let s = stepper.state();
+        ends.push((s.particles.position.clone(), s.particles.position_residual.clone()));
+    }
+    assert!(ends.windows(2).all(|w| w[0] == w[1]), "the GPU's centre and residual equal the CPU's");
+    let cpu = all[0].1.as_mut();
+    let (mut worst, mut mean) = (0.0f64, 0.0f64);
+    run(cpu, 18_000, |s| {
+        let force = -s.wall_forces()[0].as_dvec3().dot(normal) / pressing;
+        worst = worst.max((force - 1.0).abs());
+        mean += force / 18_000.0;
+    });
+    (worst, mean - 1.0, (centre(cpu.state(), 0) - centre_at).dot(along))
+}
+
+/// The lump slides down a plate tilted by 30°, 2 m square (`slide_a_stiff_lump`): as two triangles,
+/// and as an infinite plane through the plate's corner, 1.4 m away. It rests 3.1×10⁻⁸ m deep
+/// (m g cos α / k_n). The faces are met from their surface about the lump's grid cell
+/// (`CellSurface`), so the overlap is resolved as lengths of the cell's size are (3 cm: a unit in
+/// the last place is 1.9×10⁻⁹ m, 6 % of the overlap, and the distance takes a few such
+/// roundings): over 18,000 steps the normal force stays within 25 % of m g cos α (measured 8.0 %
+/// and 10.6 %) and averages it within 10⁻³ (measured 1.5×10⁻⁵). Before, the face was solved from
+/// the vertices moved to the centre, and the plane from its point moved there, each bringing the
 /// rounding of its distance (up to 1.2×10⁻⁷ m, four times the overlap), changing as the lump
 /// moved: the force strayed up to 2.0 and 2.6 times m g cos α from it (this test on the code
-/// before the cell planes).
+/// before the cell surfaces).
 #[test]
 fn a_stiff_sphere_sliding_on_a_plate_metres_wide_keeps_its_overlap() {
-    let (r, alpha, stiffness) = (0.015f32, 30f64.to_radians(), 1e7);
-    let material = linear_material(stiffness, 0.5, 0.0, 0.0);
+    let alpha = 30f64.to_radians();
     let start = glam::DVec3::new(0.7, 0.3, 0.4);
     let (along, across) = (glam::DVec3::new(alpha.cos(), 0.0, alpha.sin()), glam::DVec3::Y);
     let normal = along.cross(across);
@@ -204,35 +243,35 @@ fn a_stiff_sphere_sliding_on_a_plate_metres_wide_keeps_its_overlap() {
                     "shape": {"type": "plane", "point": corner.to_array(), "normal": normal.to_array()}}]),
         ),
     ];
+    let domain = json!({"min": [0.0, 0.0, 0.0], "max": [0.9, 0.5, 0.6]});
     for (label, wall) in walls {
-        let mut case = base_case(material.clone(), [0.0, 0.0, -9.81], wall, 0.02);
-        case["domain"] = json!({"min": [0.0, 0.0, 0.0], "max": [0.9, 0.5, 0.6]});
-        case["particle_sets"][0]["size"]["diameter"] = json!(2.0 * r);
-        let world = world(&case);
-        let lump = sphere(Vec3::ZERO, r, Vec3::ZERO);
-        let pressing = lump.mass as f64 * 9.81 * alpha.cos();
-        let centre_at = start + normal * (r as f64 - pressing / stiffness);
-        let lump = NewParticle { position: centre_at.as_vec3(), ..lump };
-        // Both steppers settle for 2,000 steps and must agree to the bit; the CPU then slides on.
-        let mut ends = Vec::new();
-        let mut all = steppers(&world, &[lump]);
-        for (_, stepper) in &mut all {
-            run(stepper.as_mut(), 2_000, |_| {});
-            let s = stepper.state();
-            ends.push((s.particles.position.clone(), s.particles.position_residual.clone()));
-        }
-        let cpu = all[0].1.as_mut();
-        let (mut worst, mut mean) = (0.0f64, 0.0f64);
-        run(cpu, 18_000, |s| {
-            let force = -s.wall_forces()[0].as_dvec3().dot(normal) / pressing;
-            worst = worst.max((force - 1.0).abs());
-            mean += force / 18_000.0;
-        });
-        let slid = (centre_at - centre(cpu.state(), 0)).dot(along);
-        println!("{label}: normal force within {worst:.3e} of m g cos α, mean {:+.2e}; slid {slid:.4} m", mean - 1.0);
+        let (worst, mean, moved) =
+            slide_a_stiff_lump(wall, domain.clone(), start, Vec3::ZERO, normal, alpha.cos(), along);
+        let slid = -moved;
+        println!("{label}: normal force within {worst:.3e} of m g cos α, mean {mean:+.2e}; slid {slid:.4} m");
         assert!(worst < 0.25, "{label}: the normal force strayed {worst:.3e} from m g cos α");
-        assert!((mean - 1.0).abs() < 1e-3, "{label}: mean normal force {mean} m g cos α");
+        assert!(mean.abs() < 1e-3, "{label}: mean normal force off by {mean} of m g cos α");
         assert!(slid > 5e-3, "{label}: slid only {slid} m");
-        assert!(ends.windows(2).all(|w| w[0] == w[1]), "{label}: the GPU's centre and residual equal the CPU's");
     }
+}
+
+/// The lump slides at 0.1 m/s along the bottom of a drum of R = 0.5 m (axis along y), where it
+/// rests m g / k_n = 3.5×10⁻⁸ m deep. Its distance from the axis is taken from the drum's surface
+/// about its cell (`CellSurface`: ρ² − R² from the anchor's, computed in f64, plus terms of R
+/// times lengths of the cell's size), so over 18,000 steps the normal force stays within 25 % of
+/// m g (measured 2.2 %) and averages it within 10⁻³ (measured 2.7×10⁻⁶). Before, the distance
+/// from the axis was an f32 length of R's size, whose unit in the last place (6×10⁻⁸ m) is
+/// twice the overlap, and its rounding changed as the lump moved: the force strayed up to
+/// 0.64 m g from it (this test on the code with only faces and planes held about the cell).
+#[test]
+fn a_stiff_sphere_sliding_in_a_drum_of_half_a_metre_keeps_its_overlap() {
+    let drum = json!([{"name": "drum", "material": "w", "shape": {"type": "cylinder", "axis_start": [0.5, -0.5, 0.6],
+        "axis_end": [0.5, 1.0, 0.6], "radius": 0.5, "contact": "inside"}}]);
+    let domain = json!({"min": [0.4, 0.0, 0.05], "max": [0.6, 0.3, 0.6]});
+    let (start, velocity) = (glam::DVec3::new(0.5, 0.05, 0.1), Vec3::new(0.0, 0.1, 0.0));
+    let (worst, mean, slid) = slide_a_stiff_lump(drum, domain, start, velocity, glam::DVec3::Z, 1.0, glam::DVec3::Y);
+    println!("drum: normal force within {worst:.3e} of m g, mean {mean:+.2e}; slid {slid:.4} m");
+    assert!(worst < 0.25, "the normal force strayed {worst:.3e} from m g");
+    assert!(mean.abs() < 1e-3, "mean normal force off by {mean} of m g");
+    assert!(slid > 5e-3, "slid only {slid} m");
 }

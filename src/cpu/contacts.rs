@@ -22,7 +22,8 @@ use crate::layout::*;
 use crate::physics::capillary::{bridge_share, capillary_force, rupture_distance, viscous_bridge_force};
 use crate::physics::wall_geometry::{
     TriangleContact, closest_point_on_cylinder, closest_point_on_triangle, distance_from_plane,
-    distance_to_cylinder_solid, is_duplicate_contact, lies_on_triangle, same_point_tolerance, shared_wedge_point,
+    distance_to_cylinder_solid, is_duplicate_contact, lies_on_triangle, offset_from_axis, same_point_tolerance,
+    shared_wedge_point,
 };
 use crate::physics::{NormalContact, normal_force, rolling_torque, tangential_force};
 use crate::world::World;
@@ -235,33 +236,33 @@ fn wall_velocity(prim: &WallPrimitive, q: Vec3A) -> Vec3A {
 /// when it lies within `radius` (the sphere's, or the reach of a bridge): its offset from the
 /// centre, and the feature. The geometry is solved with the centre as origin, the points of the
 /// primitive moved there first ((q - x) - residual, exact for a point near x by Sterbenz's
-/// lemma), so an overlap far below the resolution of the coordinates is still measured. A face
-/// or a plane is met at the foot of the centre on its `plane` about the cell (`CellPlane`),
-/// which resolves the distance wherever the vertices are: moved from a metre away, a vertex
-/// brings the rounding of that distance, 6e-8 m, into the overlap, changing as x moves.
+/// lemma), so an overlap far below the resolution of the coordinates is still measured. A face,
+/// a plane or a cylinder's curved surface is then met from its `surface` about the cell
+/// (`CellSurface`), which resolves the distance wherever the vertices, point or axis lie: moved
+/// from a metre away, a vertex brings the rounding of that distance, 6e-8 m, into the overlap,
+/// changing as x moves, and a cylinder's distance from its axis rounds to its radius's ulp.
 fn touching_point(
     prim: &WallPrimitive,
-    plane: &CellPlane,
+    surface: &CellSurface,
     x: Vec3A,
     residual: Vec3A,
     radius: f32,
 ) -> Option<(Vec3A, u32)> {
     let from_centre = |q: [f32; 3]| (Vec3A::from(q) - x) - residual;
     let a = from_centre(prim.a);
+    let normal = Vec3A::from(prim.normal);
     let (offset, feature) = match prim.kind {
         PRIMITIVE_TRIANGLE => {
             let cp = closest_point_on_triangle(Vec3A::ZERO, a, from_centre(prim.b), from_centre(prim.c));
             if cp.feature == FEATURE_FACE {
-                let normal = Vec3A::from(prim.normal);
-                (normal * -distance_from_plane(normal, plane, x, residual), FEATURE_FACE)
+                (normal * -distance_from_plane(normal, surface, x, residual), FEATURE_FACE)
             } else {
                 (cp.point, cp.feature)
             }
         }
         PRIMITIVE_PLANE => {
             // One-sided: a centre behind the plane has gone through it.
-            let normal = Vec3A::from(prim.b);
-            let distance = distance_from_plane(normal, plane, x, residual);
+            let distance = distance_from_plane(normal, surface, x, residual);
             if distance <= 0.0 {
                 return None;
             }
@@ -270,7 +271,13 @@ fn touching_point(
         _ => {
             let inside = prim.c[1] > 0.5;
             let cp = closest_point_on_cylinder(Vec3A::ZERO, a, from_centre(prim.b), prim.c[0], inside)?;
-            (cp.point, cp.feature)
+            if cp.feature == FEATURE_FACE || cp.feature == FEATURE_INNER_FACE {
+                // Stepped from the centre by the gap ρ − R, towards the axis from outside.
+                let (outwards, gap) = offset_from_axis(normal, prim.c[0], surface, x, residual);
+                (outwards * -gap, cp.feature)
+            } else {
+                (cp.point, cp.feature)
+            }
         }
     };
     if offset.length_squared() < radius * radius { Some((offset, feature)) } else { None }
@@ -458,7 +465,7 @@ struct Body {
 fn select_wall_contacts(
     inp: &ContactInputs,
     body: &Body,
-    (wall_cell, wall_planes): (&[u32], &[CellPlane]),
+    (wall_cell, wall_surfaces): (&[u32], &[CellSurface]),
     old_row: &[WallContactSlot],
     w: &mut WallScratch,
     new_bridge_shares: &mut f32,
@@ -491,9 +498,9 @@ fn select_wall_contacts(
         .map(|s| rupture_distance(s.bridge_volume, wall_table(&inp.primitives[s.primitive as usize]).contact_angle))
         .fold(0.0f32, f32::max);
     let mut found = 0usize;
-    for (&p, plane) in wall_cell.iter().zip(wall_planes) {
+    for (&p, surface) in wall_cell.iter().zip(wall_surfaces) {
         let prim = &inp.primitives[p as usize];
-        if let Some((offset, feature)) = touching_point(prim, plane, x, residual, radius + bridge_reach) {
+        if let Some((offset, feature)) = touching_point(prim, surface, x, residual, radius + bridge_reach) {
             let point = x + offset;
             let cand = WallCandidate { distance2: offset.length_squared(), feature, primitive: p, point, offset };
             if found == MAX_WALL_CANDIDATES {

@@ -10,14 +10,14 @@ use anyhow::Result;
 use glam::Vec4;
 
 /// Packs the wall lookup into one buffer: [cell offsets (num_cells + 1)..., primitives..., their
-/// `CellPlane`s...] (one binding instead of three: lavapipe's GL path has 16).
+/// `CellSurface`s...] (one binding instead of three: lavapipe's GL path has 16).
 pub fn pack_wall_cells(world: &World) -> Vec<u32> {
     let cells = &world.walls.wall_cells;
-    let planes: &[u32] = bytemuck::cast_slice(&world.walls.cell_planes);
-    let mut packed = Vec::with_capacity(cells.offsets.len() + cells.items.len() + planes.len());
+    let surfaces: &[u32] = bytemuck::cast_slice(&world.walls.cell_surfaces);
+    let mut packed = Vec::with_capacity(cells.offsets.len() + cells.items.len() + surfaces.len());
     packed.extend_from_slice(&cells.offsets);
     packed.extend_from_slice(&cells.items);
-    packed.extend_from_slice(planes);
+    packed.extend_from_slice(surfaces);
     packed
 }
 

@@ -11,7 +11,7 @@ use super::contact_pass::{ContactBindings, GpuContactPass};
 use super::context::{GpuContext, dispatch};
 use super::reorder::{GpuReorder, RowGather};
 use super::shaders::{INFLOW, INTEGRATE, RECORD};
-use crate::layout::{CellPlane, ContactSlot, ContactSummary, ImpactEvent, InflowRegion, SimParams, WallContactSlot};
+use crate::layout::{CellSurface, ContactSlot, ContactSummary, ImpactEvent, InflowRegion, SimParams, WallContactSlot};
 use crate::record::{Recorder, StepWork, WallImpact};
 use crate::stepper::{Blowup, Clock, PassTotals, SimState, Stepper, StopKind, check_blowup};
 use crate::world::World;
@@ -124,7 +124,7 @@ pub fn largest_buffers(world: &World, capacity: u64) -> [(&'static str, u64); 5]
         ("the binning grid's cell offsets", (world.grid.num_cells() as u64 + 2) * 4),
         (
             "the walls binned to cells",
-            ((cells.offsets.len() + cells.items.len()) * 4 + cells.items.len() * size_of::<CellPlane>()) as u64,
+            ((cells.offsets.len() + cells.items.len()) * 4 + cells.items.len() * size_of::<CellSurface>()) as u64,
         ),
         ("the impact log", world.case.numerics.gpu_impact_log as u64 * size_of::<ImpactEvent>() as u64),
     ]

@@ -3,7 +3,7 @@
 //! contact twice at shared edges and vertices.
 
 use crate::layout::{
-    CellPlane, FEATURE_DISC, FEATURE_EDGE, FEATURE_FACE, FEATURE_INNER_EDGE, FEATURE_INNER_FACE, FEATURE_VERTEX,
+    CellSurface, FEATURE_DISC, FEATURE_EDGE, FEATURE_FACE, FEATURE_INNER_EDGE, FEATURE_INNER_FACE, FEATURE_VERTEX,
 };
 use glam::Vec3A;
 
@@ -77,11 +77,28 @@ pub fn closest_point_on_triangle(p: Vec3A, a: Vec3A, b: Vec3A, c: Vec3A) -> Clos
 }
 
 /// Signed distance of a sphere's full centre (f32 `x` plus `residual`) from a face or plane along
-/// its unit `normal`, from its `plane` about the sphere's cell: n·((x − anchor) + residual) −
+/// its unit `normal`, from its `surface` about the sphere's cell: n·((x − anchor) + residual) −
 /// offset. The anchor is the cell's centre, so x − anchor is exact (Sterbenz 1974) or of the
 /// cell's size, and the distance is resolved to the rounding of lengths of that size.
-pub fn distance_from_plane(normal: Vec3A, plane: &CellPlane, x: Vec3A, residual: Vec3A) -> f32 {
-    normal.dot((x - Vec3A::from(plane.anchor)) + residual) - plane.offset
+pub fn distance_from_plane(normal: Vec3A, surface: &CellSurface, x: Vec3A, residual: Vec3A) -> f32 {
+    normal.dot((x - Vec3A::from(surface.anchor)) + residual) - surface.offset
+}
+
+/// The direction of the full centre's offset ρ from a cylinder's axis (unit `axis`, `radius` R),
+/// and its distance ρ − R from the curved surface, from the cylinder's `surface` about the sphere's cell: with d⊥
+/// the part of (x − anchor) + residual across the axis and w = `from_axis`, ρ = w + d⊥ and
+/// ρ² − R² = (|w|² − R²) + (2w + d⊥)·d⊥, whose first term is computed once in f64; then
+/// ρ − R = (ρ² − R²)/(ρ + R). Each term is a product of R and a length of the cell's size, so the
+/// distance is resolved as in `distance_from_plane`, where the lengths of R's size themselves
+/// would round to R's ulp (3.7e-9 m at 5 cm, 3e-8 m at 0.5 m).
+pub fn offset_from_axis(axis: Vec3A, radius: f32, surface: &CellSurface, x: Vec3A, residual: Vec3A) -> (Vec3A, f32) {
+    let d = (x - Vec3A::from(surface.anchor)) + residual;
+    let across = d - axis * d.dot(axis);
+    let w = Vec3A::from(surface.from_axis);
+    let rho = w + across;
+    let power = surface.offset + (w * 2.0 + across).dot(across);
+    let length = rho.length();
+    (rho / length, power / (length + radius))
 }
 
 /// Closest point to p of a finite cylinder (axis a→b, radius): a solid roll (`inside` false) or a

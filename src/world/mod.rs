@@ -138,7 +138,7 @@ impl World {
 
     pub fn grid_bytes(&self) -> usize {
         (self.grid.num_cells() + 1) * 4 * 2
-            + self.walls.wall_cells.items.len() * (4 + size_of::<crate::layout::CellPlane>())
+            + self.walls.wall_cells.items.len() * (4 + size_of::<crate::layout::CellSurface>())
     }
 }
 
@@ -494,7 +494,7 @@ pub fn build(case: Case, case_dir: &Path, file: &str) -> Result<World, InputErro
         wall_material_index: &wall_index,
     };
     let mut wall_set = walls::build(&geometry.walls, &ctx, &mut warnings)?;
-    (wall_set.wall_cells, wall_set.cell_planes) =
+    (wall_set.wall_cells, wall_set.cell_surfaces) =
         walls::bin_walls(&wall_set.primitives, &grid, (max_radius + bridge_reach) as f32);
     check_dampers(&kinds, &wall_set.primitives, &contacts, (&material_names, &wall_material_names), dt, file)?;
 

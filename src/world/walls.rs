@@ -3,7 +3,7 @@
 
 use crate::case::{CylinderContact, InputError, Transform, Wall, WallShape};
 use crate::grid::{CellLists, GridSpec, bin_pairs};
-use crate::layout::{CellPlane, PRIMITIVE_CYLINDER, PRIMITIVE_PLANE, PRIMITIVE_TRIANGLE, WallPrimitive};
+use crate::layout::{CellSurface, PRIMITIVE_CYLINDER, PRIMITIVE_PLANE, PRIMITIVE_TRIANGLE, WallPrimitive};
 use crate::physics::wall_geometry::closest_point_on_triangle;
 use glam::{DMat3, DVec3, Vec3, Vec3A};
 use std::path::Path;
@@ -21,8 +21,8 @@ pub struct WallSet {
     /// Primitives per grid cell, each listed in every cell whose particles it can touch: a
     /// particle tests only its home cell's list.
     pub wall_cells: CellLists,
-    /// The plane of each item of `wall_cells` about its cell (triangles and planes).
-    pub cell_planes: Vec<CellPlane>,
+    /// The surface of each item of `wall_cells` about its cell.
+    pub cell_surfaces: Vec<CellSurface>,
     pub meshes: Vec<WallMesh>,
 }
 
@@ -33,11 +33,11 @@ pub struct WallSet {
 pub const TOUCHING_TOLERANCE: f64 = 1e-4;
 
 impl WallSet {
-    /// The primitives binned to `cell` and their planes about it.
-    pub fn cell_entries(&self, cell: u32) -> (&[u32], &[CellPlane]) {
+    /// The primitives binned to `cell` and their surfaces about it.
+    pub fn cell_entries(&self, cell: u32) -> (&[u32], &[CellSurface]) {
         let range =
             self.wall_cells.offsets[cell as usize] as usize..self.wall_cells.offsets[cell as usize + 1] as usize;
-        (&self.wall_cells.items[range.clone()], &self.cell_planes[range])
+        (&self.wall_cells.items[range.clone()], &self.cell_surfaces[range])
     }
 
     /// The wall (index) of the first primitive that a sphere of `radius` at `p` overlaps (its
@@ -285,7 +285,7 @@ pub struct WallContext<'a> {
 }
 
 fn triangle_primitive(tri: [Vec3; 3], wall: u32, material: u32, surface_velocity: Vec3) -> WallPrimitive {
-    let mut prim = WallPrimitive {
+    with_normal(WallPrimitive {
         a: tri[0].into(),
         kind: PRIMITIVE_TRIANGLE,
         b: tri[1].into(),
@@ -294,18 +294,24 @@ fn triangle_primitive(tri: [Vec3; 3], wall: u32, material: u32, surface_velocity
         material,
         surface_velocity: surface_velocity.into(),
         ..Default::default()
-    };
+    })
+}
+
+/// `prim` with its `normal` set (`unit_normal`, rounded to f32).
+fn with_normal(mut prim: WallPrimitive) -> WallPrimitive {
     prim.normal = unit_normal(&prim).as_vec3().into();
     prim
 }
 
-/// The unit normal of a triangle, (b − a) × (c − a), or of a plane, in f64 from their f32 points
-/// (exact to f64's rounding: the plane through the three f32 vertices).
+/// The unit normal of a triangle, (b − a) × (c − a), or of a plane, or a cylinder's unit axis,
+/// in f64 from their f32 points (exact to f64's rounding: the plane through the three f32
+/// vertices, the line through the two axis points).
 pub fn unit_normal(prim: &WallPrimitive) -> DVec3 {
     let [a, b, c] = [prim.a, prim.b, prim.c].map(|q| Vec3::from(q).as_dvec3());
     match prim.kind {
         PRIMITIVE_TRIANGLE => (b - a).cross(c - a).normalize(),
-        _ => b.normalize(),
+        PRIMITIVE_PLANE => b.normalize(),
+        _ => (b - a).normalize(),
     }
 }
 
@@ -391,7 +397,7 @@ pub fn build(walls: &[Wall], ctx: &WallContext, warnings: &mut Vec<String>) -> R
                         }
                     }
                     None => {
-                        set.primitives.push(WallPrimitive {
+                        set.primitives.push(with_normal(WallPrimitive {
                             a: p.into(),
                             kind: PRIMITIVE_PLANE,
                             b: n.into(),
@@ -399,7 +405,7 @@ pub fn build(walls: &[Wall], ctx: &WallContext, warnings: &mut Vec<String>) -> R
                             material,
                             surface_velocity: v.into(),
                             ..Default::default()
-                        });
+                        }));
                         let u = n.any_orthonormal_vector() * domain_size;
                         display.extend(rectangle(p, u, n.cross(u)));
                     }
@@ -413,7 +419,7 @@ pub fn build(walls: &[Wall], ctx: &WallContext, warnings: &mut Vec<String>) -> R
                     (None, Some(speed)) => speed / radius,
                     (None, None) => 0.0,
                 };
-                set.primitives.push(WallPrimitive {
+                set.primitives.push(with_normal(WallPrimitive {
                     a: a.as_vec3().into(),
                     kind: PRIMITIVE_CYLINDER,
                     b: b.as_vec3().into(),
@@ -422,7 +428,7 @@ pub fn build(walls: &[Wall], ctx: &WallContext, warnings: &mut Vec<String>) -> R
                     material,
                     angular_velocity: ((b - a).normalize() * omega).as_vec3().into(),
                     ..Default::default()
-                });
+                }));
                 display = cylinder_mesh(a.as_vec3(), b.as_vec3(), *radius as f32);
             }
         }
@@ -435,8 +441,8 @@ pub fn build(walls: &[Wall], ctx: &WallContext, warnings: &mut Vec<String>) -> R
 /// those whose centre lies within half a cell diagonal plus `max_radius` of its surface. A point's
 /// distance to a surface changes no faster than the point moves (triangle inequality), so no
 /// particle of the cell is missed; the small relative margin covers f32 rounding. With each item
-/// the plane of a triangle or plane about the cell (`CellPlane`: anchored at the cell's centre).
-pub fn bin_walls(primitives: &[WallPrimitive], grid: &GridSpec, max_radius: f32) -> (CellLists, Vec<CellPlane>) {
+/// its primitive's surface about the cell (`CellSurface`: anchored at the cell's centre).
+pub fn bin_walls(primitives: &[WallPrimitive], grid: &GridSpec, max_radius: f32) -> (CellLists, Vec<CellSurface>) {
     let reach = (grid.cell_size * 0.5 * 3f32.sqrt() + max_radius) * (1.0 + 1e-4);
     let mut pairs = Vec::new();
     for (index, prim) in primitives.iter().enumerate() {
@@ -464,21 +470,30 @@ pub fn bin_walls(primitives: &[WallPrimitive], grid: &GridSpec, max_radius: f32)
         }
     }
     let lists = bin_pairs(&pairs, grid.num_cells());
-    let mut planes = Vec::with_capacity(lists.items.len());
+    let mut surfaces = Vec::with_capacity(lists.items.len());
     for cell in 0..grid.num_cells() as u32 {
         let anchor = grid.cell_center(cell);
-        planes.extend(lists.cell(cell).iter().map(|&p| cell_plane(&primitives[p as usize], anchor)));
+        surfaces.extend(lists.cell(cell).iter().map(|&p| cell_surface(&primitives[p as usize], anchor)));
     }
-    (lists, planes)
+    (lists, surfaces)
 }
 
-/// The plane of a triangle or plane about `anchor` (`CellPlane`); none for a cylinder.
-fn cell_plane(prim: &WallPrimitive, anchor: Vec3) -> CellPlane {
+/// The surface of a primitive about `anchor` (`CellSurface`), in f64 from its f32 points.
+fn cell_surface(prim: &WallPrimitive, anchor: Vec3) -> CellSurface {
+    let (n, a, o) = (unit_normal(prim), Vec3::from(prim.a).as_dvec3(), anchor.as_dvec3());
     if prim.kind == PRIMITIVE_CYLINDER {
-        return CellPlane::default();
+        // From the exact offset, not the f32 one: the latter's rounding (a unit of R's) would
+        // enter ρ² − R² as 2 δw·w, where the runtime's 2 w·d⊥ only brings 2 δw·d⊥.
+        let across = (o - a) - n * (o - a).dot(n);
+        let offset = across.length_squared() - (prim.c[0] as f64).powi(2);
+        return CellSurface {
+            anchor: anchor.into(),
+            offset: offset as f32,
+            from_axis: across.as_vec3().into(),
+            _pad: 0,
+        };
     }
-    let offset = unit_normal(prim).dot(Vec3::from(prim.a).as_dvec3() - anchor.as_dvec3());
-    CellPlane { anchor: anchor.into(), offset: offset as f32 }
+    CellSurface { anchor: anchor.into(), offset: n.dot(a - o) as f32, ..Default::default() }
 }
 
 /// Distance from a point to a primitive's surface: the triangle; the whole plane, both sides; a
@@ -556,8 +571,8 @@ mod tests {
         };
         let primitives =
             vec![plane([0.2792, 0.0, 0.0], [-1.0, 0.0, 0.0]), plane([5000.0, 5000.0, 0.0], [0.0, 0.0, 1.0])];
-        let (wall_cells, cell_planes) = bin_walls(&primitives, &grid, 0.002);
-        let walls = WallSet { wall_cells, cell_planes, primitives, meshes: Vec::new() };
+        let (wall_cells, cell_surfaces) = bin_walls(&primitives, &grid, 0.002);
+        let walls = WallSet { wall_cells, cell_surfaces, primitives, meshes: Vec::new() };
         let (r, x) = (0.002f32, (0.0022 + 62.5 * 0.0044) as f32);
         assert_eq!(walls.overlapped_by(&grid, Vec3::new(x, 0.1, 0.1), r), None, "touching x1");
         assert_eq!(walls.overlapped_by(&grid, Vec3::new(x + 4e-7, 0.1, 0.1), r), Some(0), "2e-4 into x1");
@@ -599,58 +614,64 @@ mod tests {
         assert!(plane_cells < grid.num_cells() / 10, "{plane_cells} of {} cells list the plane", grid.num_cells());
     }
 
-    /// The plane each cell holds of a triangle a metre wide and of a tilted plane through a point
-    /// a metre away gives the signed distance of points within reach of the cell, computed in f32
-    /// as the contact pass does (`distance_from_plane`), within four units in the last place of
-    /// the cell size (1.5e-8 m here) of the exact distance from the plane through the f32 points
-    /// (f64): the point's offset from the anchor is exact, and the three products, two sums, the
-    /// offset's rounding and the subtraction each round by at most half a unit of lengths below
-    /// the cell size (measured 1.7 units). Moving the vertex to the point first, as faces were
-    /// solved before, errs by up to a unit of the metre's (measured 1.3e-7 m).
+    /// The surface each cell holds of a triangle a metre wide, of a tilted plane through a point
+    /// a metre away and of a drum of R = 0.5 m on a tilted axis gives the distance of points
+    /// within reach of the cell, computed in f32 as the contact pass does (`distance_from_plane`,
+    /// `offset_from_axis`), within four units in the last place of the cell size (1.5e-8 m here)
+    /// of the exact distance from the plane through the f32 points or from the cylinder about the
+    /// f32 axis (f64): the point's offset from the anchor is exact, and the products, sums, the
+    /// offset's rounding and the subtraction each round by at most half a unit of lengths of the
+    /// cell's size (the drum's terms by R times that, divided by about 2R). Measured 1.8, 1.8 and
+    /// 3.0 units; from the points moved to x, as before, 1.3e-7, 9.6e-8 and 1.0e-7 m.
     #[test]
-    fn cell_planes_give_distances_to_the_rounding_of_the_cell_size() {
-        use crate::physics::wall_geometry::distance_from_plane;
+    fn cell_surfaces_give_distances_to_the_rounding_of_the_cell_size() {
+        use crate::physics::wall_geometry::{distance_from_plane, offset_from_axis};
         let grid = GridSpec::covering(Vec3::ZERO, Vec3::splat(1.2), 0.04);
         let prim = |kind, a: [f32; 3], b: [f32; 3], c: [f32; 3]| {
-            let mut p = WallPrimitive { kind, a, b, c, ..Default::default() };
-            p.normal = unit_normal(&p).as_vec3().into();
-            p
+            with_normal(WallPrimitive { kind, a, b, c, ..Default::default() })
         };
         let tilt = DVec3::new(0.3, -0.5, 0.8).normalize().as_vec3();
         let primitives = [
             prim(PRIMITIVE_TRIANGLE, [0.05, 0.05, 0.1], [1.15, 0.1, 0.6], [0.3, 1.15, 1.1]),
             prim(PRIMITIVE_PLANE, [0.02, 0.03, 0.05], tilt.into(), [0.0; 3]),
+            prim(PRIMITIVE_CYLINDER, [0.6, 0.05, 0.61], [0.63, 1.15, 0.58], [0.5, 1.0, 0.0]),
         ];
         let reach = 0.01f32;
-        let (cells, planes) = bin_walls(&primitives, &grid, reach);
+        let (cells, surfaces) = bin_walls(&primitives, &grid, reach);
         let ulp = |d: f32| (d.next_up() - d) as f64;
         let bound = 4.0 * ulp(grid.cell_size);
         let mut rng = Rng::new(11);
-        let (mut worst, mut worst_moved, mut tested) = ([0.0f64; 2], [0.0f64; 2], [0usize; 2]);
+        let (mut worst, mut worst_before, mut tested) = ([0.0f64; 3], [0.0f64; 3], [0usize; 3]);
         for cell in 0..grid.num_cells() as u32 {
             let range = cells.offsets[cell as usize] as usize..cells.offsets[cell as usize + 1] as usize;
-            for (&k, plane) in cells.items[range.clone()].iter().zip(&planes[range]) {
+            for (&k, surface) in cells.items[range.clone()].iter().zip(&surfaces[range]) {
                 let p = &primitives[k as usize];
-                let (normal, a) = (unit_normal(p), Vec3::from(p.a));
+                let (normal, a, n32) = (unit_normal(p), Vec3::from(p.a), Vec3A::from(p.normal));
                 let centre = grid.cell_center(cell).as_dvec3();
                 for _ in 0..10 {
                     let jitter = DVec3::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0));
                     let x = (centre + jitter * 0.5 * grid.cell_size as f64).as_vec3();
-                    let exact = normal.dot(x.as_dvec3() - a.as_dvec3());
-                    let n32 = Vec3A::from(if p.kind == PRIMITIVE_PLANE { p.b } else { p.normal });
-                    let got = distance_from_plane(n32, plane, x.into(), Vec3A::ZERO) as f64;
-                    let moved = n32.dot(Vec3A::from(a) - Vec3A::from(x)) as f64;
+                    let from_a = x.as_dvec3() - a.as_dvec3();
+                    let (exact, got, before) = if p.kind == PRIMITIVE_CYLINDER {
+                        let exact = (from_a - normal * from_a.dot(normal)).length() - p.c[0] as f64;
+                        let got = offset_from_axis(n32, p.c[0], surface, x.into(), Vec3A::ZERO).1;
+                        let d = Vec3A::from(x) - Vec3A::from(a);
+                        (exact, got, (d - n32 * d.dot(n32)).length() - p.c[0])
+                    } else {
+                        let got = distance_from_plane(n32, surface, x.into(), Vec3A::ZERO);
+                        (normal.dot(from_a), got, -n32.dot(Vec3A::from(a) - Vec3A::from(x)))
+                    };
                     let kind = k as usize;
-                    worst[kind] = worst[kind].max((got - exact).abs());
-                    worst_moved[kind] = worst_moved[kind].max((-moved - exact).abs());
+                    worst[kind] = worst[kind].max((got as f64 - exact).abs());
+                    worst_before[kind] = worst_before[kind].max((before as f64 - exact).abs());
                     tested[kind] += 1;
                 }
             }
         }
         println!(
-            "triangle, plane: largest error {:.2e}, {:.2e} m (bound {bound:.2e}); from the moved vertex {:.2e}, {:.2e} m; \
-             {tested:?} points",
-            worst[0], worst[1], worst_moved[0], worst_moved[1]
+            "triangle, plane, drum: largest error {:.2e}, {:.2e}, {:.2e} m (bound {bound:.2e}); from the moved \
+             points {:.2e}, {:.2e}, {:.2e} m; {tested:?} points",
+            worst[0], worst[1], worst[2], worst_before[0], worst_before[1], worst_before[2]
         );
         assert!(tested.iter().all(|&n| n > 10_000), "too few points: {tested:?}");
         assert!(worst.iter().all(|&e| e <= bound), "errors {worst:?} beyond {bound:e} m");
