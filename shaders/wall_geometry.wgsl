@@ -137,7 +137,8 @@ fn closest_point_on_cylinder(p: vec3<f32>, a: vec3<f32>, b: vec3<f32>, radius: f
         edge = FEATURE_INNER_EDGE;
     }
     if in_span {
-        // From p, not from the axis (the CPU's closest_point_on_cylinder says why).
+        // From p, not from the axis (the CPU's closest_point_on_cylinder says why); the contact
+        // pass measures the gap from the surface about the cell (offset_from_axis).
         return CylinderPoint(p + radial * ((radius - distance) / distance), face, true);
     }
     return CylinderPoint(end + radial * (radius / distance), edge, true);

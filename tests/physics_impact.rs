@@ -44,28 +44,12 @@ fn impact(material: serde_json::Value, two_spheres: bool, time_step_fraction: f6
             (RADIUS as f64 - p.position[0].z as f64, p.velocity[0].z as f64)
         }
     };
-    let (mut prev, _) = overlap_of(&mut s);
-    let (mut t_in, mut t_out, mut max_overlap) = (None, None, 0.0f64);
-    let mut t = 0.0;
-    for _ in 0..200_000 {
-        step(&mut s, 1);
-        t += dt;
-        let (overlap, _) = overlap_of(&mut s);
-        max_overlap = max_overlap.max(overlap);
-        if t_in.is_none() && overlap > 0.0 {
-            t_in = Some(t - dt * overlap / (overlap - prev));
-        }
-        if t_in.is_some() && overlap < 0.0 {
-            t_out = Some(t - dt * overlap / (overlap - prev));
-            break;
-        }
-        prev = overlap;
-    }
+    let (contact_time, max_overlap) = contact_span(&mut s, dt, |s| overlap_of(s).0);
     step(&mut s, 10);
     let (_, v_after) = overlap_of(&mut s);
     // The approach speed is SPEED in both set-ups (relative speed for two spheres).
     let restitution = v_after / SPEED as f64;
-    Measured { restitution, contact_time: t_out.unwrap() - t_in.unwrap(), max_overlap }
+    Measured { restitution, contact_time, max_overlap }
 }
 
 /// The linear dashpot force jumps to c v0 at first touch, and the part of a step at which contact

@@ -187,29 +187,14 @@ fn impact(law: Law, solids: [Solid; 3], interactions: Value, on_wall: bool, tang
         let b = centre(state, index(state, striking));
         if on_wall { RADIUS_B - b.z } else { RADIUS_A + RADIUS_B - (b - centre(state, index(state, 0))).length() }
     };
-    let (mut previous, mut t) = (overlap_of(&mut s), 0.0);
-    let (mut t_in, mut t_out, mut max_overlap) = (None, None, 0.0f64);
-    for _ in 0..1_000_000 {
-        step(&mut s, 1);
-        t += dt;
-        let overlap = overlap_of(&mut s);
-        max_overlap = max_overlap.max(overlap);
-        if t_in.is_none() && overlap > 0.0 {
-            t_in = Some(t - dt * overlap / (overlap - previous));
-        }
-        if t_in.is_some() && overlap < 0.0 {
-            t_out = Some(t - dt * overlap / (overlap - previous));
-            break;
-        }
-        previous = overlap;
-    }
+    let (contact_time, max_overlap) = contact_span(&mut s, dt, overlap_of);
     let state = s.state();
     let (b, p) = (index(state, striking), &state.particles);
     let (vb, wb) = (p.velocity[b], p.angular_velocity[b]);
     let rebound = if on_wall { vb.z as f64 } else { (vb.z - p.velocity[index(state, 0)].z) as f64 };
     Outcome {
         restitution: rebound / SPEED,
-        contact_time: t_out.expect("the impact ended") - t_in.expect("the impact began"),
+        contact_time,
         max_overlap,
         dv_t: vb.x as f64 - tangential,
         r_domega: RADIUS_B * wb.y as f64,

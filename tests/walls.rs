@@ -504,7 +504,7 @@ struct Rocking {
     drift: f64,
     along: f64,
     turns: Vec<f64>,
-    /// The work of sliding at the wall, as a fraction of m g h.
+    /// The work of sliding at the wall, rolling friction's included, as a fraction of m g h.
     sliding: f64,
     /// The release angle from the bottom and the centre's distance from the axis there.
     release: (f64, f64),
@@ -513,9 +513,9 @@ struct Rocking {
 }
 
 /// A sphere released at rest 14.5° up a trough of radius `rc` about y (the mid-angle of a 1° facet
-/// of `trough_triangles(rc, 180, segments)`) with `fold_material(law, friction)` contacts, rocked
-/// for `seconds`. `segments` 0: the trough is an analytic drum of that radius instead of a mesh.
-fn rock_in_trough(law: Law, rc: f64, segments: usize, friction: f64, seconds: f64) -> Rocking {
+/// of `trough_triangles(rc, 180, segments)`) with contacts of `material`, rocked for `seconds`.
+/// `segments` 0: the trough is an analytic drum of that radius instead of a mesh.
+fn rock_in_trough(material: serde_json::Value, rc: f64, segments: usize, seconds: f64) -> Rocking {
     let facets = 180;
     let facet = std::f64::consts::PI / facets as f64;
     let (walls, surface) = if segments == 0 {
@@ -525,7 +525,7 @@ fn rock_in_trough(law: Law, rc: f64, segments: usize, friction: f64, seconds: f6
     } else {
         (mesh_wall(mesh_stl("trough", &trough_triangles(rc, facets, segments))), rc * (0.5 * facet).cos())
     };
-    let world = world(&base_case(fold_material(law, friction), [0.0, 0.0, -9.81], walls, 0.02));
+    let world = world(&base_case(material, [0.0, 0.0, -9.81], walls, 0.02));
     let resting = resting_under_weight(&world);
     let (r, g) = (RADIUS as f64, 9.81);
     let mass = sphere(Vec3::ZERO, RADIUS, Vec3::ZERO).mass as f64;
@@ -583,7 +583,8 @@ fn a_sphere_rocking_in_a_finely_tessellated_trough_keeps_its_energy() {
     let troughs = [(10.0, 1), (10.0, 100), (4.0, 1), (2.0, 1), (1.5, 1)];
     let runs = LAWS.into_iter().flat_map(|law| troughs.into_iter().enumerate().map(move |t| (law, t)));
     for (law, (k, (radii, segments))) in runs {
-        let Rocking { drift, along, world, start, .. } = rock_in_trough(law, radii * RADIUS as f64, segments, 0.0, 1.0);
+        let Rocking { drift, along, world, start, .. } =
+            rock_in_trough(fold_material(law, 0.0), radii * RADIUS as f64, segments, 1.0);
         let label = format!("{law:?}, R_c = {radii} r in {segments} length(s)");
         println!("{label}: energy drift {drift:.3e} of m g h, largest force along the trough {along:.3e} m g");
         assert!(drift < 1e-3, "{label}: the energy drifted by {drift:.3e} of m g h");
@@ -620,7 +621,7 @@ fn a_sphere_rolling_in_a_finely_tessellated_trough_keeps_its_energy_and_period()
         let rc = radii * r;
         let period = std::f64::consts::TAU * (7.0 * (rc - r) / (5.0 * g)).sqrt() * 1.00402;
         let label = &format!("{law:?}, R_c = {radii} r, {trough}");
-        let rocking = rock_in_trough(law, rc, segments, 0.5, 2.0);
+        let rocking = rock_in_trough(fold_material(law, 0.5), rc, segments, 2.0);
         let turns = &rocking.turns;
         let measured = 2.0 * (turns[turns.len() - 1] - turns[0]) / (turns.len() - 1) as f64;
         println!(
@@ -708,7 +709,7 @@ fn a_sphere_sliding_in_a_finely_tessellated_trough_loses_what_rigid_body_theory_
     for (law, trough, segments) in runs {
         let rc = 10.0 * r;
         let label = format!("{law:?}, {trough}");
-        let rocking = rock_in_trough(law, rc, segments, mu, 1.0);
+        let rocking = rock_in_trough(fold_material(law, mu), rc, segments, 1.0);
         let (angle, from_axis) = rocking.release;
         let (sliding, turns) = rigid_body_slide_in_a_cylinder(from_axis, mu, angle, 1.0, 1e-7);
         let period = std::f64::consts::TAU * (from_axis / g).sqrt();
@@ -728,6 +729,69 @@ fn a_sphere_sliding_in_a_finely_tessellated_trough_loses_what_rigid_body_theory_
         assert!(rel(rocking.sliding, sliding) < 0.01, "{label}: sliding work {} of m g h", rocking.sliding);
         assert!(worst_turn < 5e-3, "{label}: a turn {worst_turn:.2e} of the period off");
     }
+}
+
+/// Rigid-body theory of a sphere (radius r) rolling without slip in a cylinder, its centre on a
+/// circle of radius `l`, released at rest at `theta0` from the bottom, against a rolling
+/// resistance torque μ_r R_r N (`rolling` = μ_r R_r / r): its spin is l θ' / r, so
+/// (7/5) l θ'' = −g sin θ − sign(θ') (μ_r R_r / r) (g cos θ + l θ'²), with N = m (g cos θ + l θ'²).
+/// Integrated by symplectic Euler in f64 at `dt`. Returns the work of the torque over `seconds`
+/// as a fraction of m g l (1 − cos θ0), and the times θ' changes sign.
+fn rigid_body_roll_in_a_cylinder(l: f64, rolling: f64, theta0: f64, seconds: f64, dt: f64) -> (f64, Vec<f64>) {
+    let g = 9.81;
+    let (mut theta, mut rate, mut work) = (theta0, 0.0f64, 0.0f64);
+    let mut turns = Vec::new();
+    for k in 0..(seconds / dt) as usize {
+        let resisting = rolling * (g * theta.cos() + l * rate * rate);
+        // At rest the torque holds the sphere up to its cap; moving, it opposes the motion.
+        let braking =
+            if rate == 0.0 { (g * theta.sin()).clamp(-resisting, resisting) } else { resisting * rate.signum() };
+        let before = rate;
+        rate += (-g * theta.sin() - braking) / (1.4 * l) * dt;
+        if before != 0.0 && before * rate <= 0.0 {
+            turns.push((k as f64 + before / (before - rate)) * dt);
+            rate = 0.0;
+        }
+        work += resisting * l * 0.5 * (before.abs() + rate.abs()) * dt;
+        theta += rate * dt;
+    }
+    (work / (g * l * (1.0 - theta0.cos())), turns)
+}
+
+/// A sphere rolling in a drum of R_c = 10 r against rolling friction (μ_r = 0.01, μ = 0.5, e = 1,
+/// no rolling damping, linear k_n = 10⁵ N/m, resting 1.3×10⁻⁷ m deep), released at rest 14.5° up,
+/// loses 56 % of m g h in 1 s (three turns). The work of its rolling
+/// torque equals rigid-body theory's (`rigid_body_roll_in_a_cylinder`, with R_r the concave
+/// contact's r sqrt(R_c / (R_c − r))) within 1 %, each turn comes within 2×10⁻³ of the period
+/// of theory's, and the energy lost is that work within 10⁻³ of m g h. The EPSD spring rewinds
+/// over 2 M_max / k_r = 2.2×10⁻³ rad of the sphere's turn after each reversal, about 0.06 % of a
+/// half swing. Before the curved surface was held about the cell, its distance from the axis rounded
+/// to R_c's ulp (3.7×10⁻⁹ m, 3 % of the overlap), and the jitter reversed the sphere's velocity
+/// twice more near its turns (5 turns; the work −5.4×10⁻⁴ from theory's).
+#[test]
+fn a_sphere_rolling_in_a_drum_against_rolling_friction_loses_what_rigid_body_theory_says() {
+    let (r, rc, rolling) = (RADIUS as f64, 10.0 * RADIUS as f64, 0.01);
+    let mut material = linear_material(1e5, 1.0, 0.5, rolling);
+    material["rolling_damping"] = json!(0.0);
+    let rocking = rock_in_trough(material, rc, 0, 1.0);
+    let (angle, from_axis) = rocking.release;
+    let rolling_radius = r * (rc / (rc - r)).sqrt();
+    let (work, turns) = rigid_body_roll_in_a_cylinder(from_axis, rolling * rolling_radius / r, angle, 1.0, 1e-7);
+    let period = std::f64::consts::TAU * (1.4 * from_axis / 9.81).sqrt();
+    let worst_turn = turns.iter().zip(&rocking.turns).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max) / period;
+    let unaccounted = rocking.drift - rocking.sliding;
+    println!(
+        "rolling work {:.5e} of m g h, rigid-body theory {work:.5e} ({:+.2e}); {} turns, theory {}: largest \
+         difference {worst_turn:.2e} of the period; energy lost less that work {unaccounted:.2e}",
+        rocking.sliding,
+        rocking.sliding / work - 1.0,
+        rocking.turns.len(),
+        turns.len()
+    );
+    assert_eq!(rocking.turns.len(), turns.len(), "turns {:?} against {turns:?}", rocking.turns);
+    assert!(rel(rocking.sliding, work) < 0.01, "rolling work {} of m g h", rocking.sliding);
+    assert!(worst_turn < 2e-3, "a turn {worst_turn:.2e} of the period off");
+    assert!(unaccounted.abs() < 1e-3, "{unaccounted:.2e} of m g h lost but not to rolling friction");
 }
 
 /// The force on the first wall averaged over `average` steps after `settle` steps.

@@ -126,9 +126,9 @@ pub fn closest_point_on_cylinder(p: Vec3A, a: Vec3A, b: Vec3A, radius: f32, insi
     }
     let (face, edge) = if within { (FEATURE_INNER_FACE, FEATURE_INNER_EDGE) } else { (FEATURE_FACE, FEATURE_EDGE) };
     if in_span {
-        // Stepped from p by the gap R - |ρ|, not out from the axis by R: a sphere's overlap is a
-        // difference of R-sized lengths, which the point on the axis would round to R's ulp
-        // (3.7e-9 m at R = 5 cm: 6 % of a 5 mm sphere's weight on a stiff contact, step to step).
+        // Stepped from p by the gap R - |ρ|, not out from the axis by R, which would add the
+        // rounding of R itself. The gap still rounds to R's ulp; the contact pass measures it
+        // from the cylinder's surface about the cell instead (`offset_from_axis`).
         return Some(ClosestPoint { point: p + radial * ((radius - distance) / distance), feature: face });
     }
     Some(ClosestPoint { point: end + radial * (radius / distance), feature: edge })

@@ -132,6 +132,27 @@ pub fn gpu_or_skip() -> Option<granflow::gpu::context::GpuContext> {
     }
 }
 
+/// Steps `s` (time step `dt`) until the overlap that `overlap_of` measures has come and gone:
+/// the contact's duration, its zero crossings interpolated linearly between steps, and its peak.
+pub fn contact_span(s: &mut CpuStepper, dt: f64, mut overlap_of: impl FnMut(&mut CpuStepper) -> f64) -> (f64, f64) {
+    let (mut previous, mut t) = (overlap_of(s), 0.0);
+    let (mut t_in, mut max_overlap) = (None, 0.0f64);
+    for _ in 0..1_000_000 {
+        step(s, 1);
+        t += dt;
+        let overlap = overlap_of(s);
+        max_overlap = max_overlap.max(overlap);
+        if t_in.is_none() && overlap > 0.0 {
+            t_in = Some(t - dt * overlap / (overlap - previous));
+        }
+        if let Some(t_in) = t_in.filter(|_| overlap < 0.0) {
+            return (t - dt * overlap / (overlap - previous) - t_in, max_overlap);
+        }
+        previous = overlap;
+    }
+    panic!("the contact did not end in 1,000,000 steps");
+}
+
 /// Relative difference |a/b - 1|.
 pub fn rel(a: f64, b: f64) -> f64 {
     (a / b - 1.0).abs()
