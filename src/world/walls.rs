@@ -33,7 +33,9 @@ pub struct WallSet {
 pub const TOUCHING_TOLERANCE: f64 = 1e-4;
 
 impl WallSet {
-    /// The primitives binned to `cell` and their surfaces about it.
+    /// The primitives binned to `cell` and their surfaces about it. Inlined: every particle of the
+    /// contact pass asks (callgrind of the settled bed: out of line, 12 instructions a particle).
+    #[inline]
     pub fn cell_entries(&self, cell: u32) -> (&[u32], &[CellSurface]) {
         let range =
             self.wall_cells.offsets[cell as usize] as usize..self.wall_cells.offsets[cell as usize + 1] as usize;
