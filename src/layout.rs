@@ -126,7 +126,7 @@ pub struct WallPrimitive {
     pub angular_velocity: [f32; 3],
     pub _pad1: u32,
     /// Unit normal of a triangle, (b − a) × (c − a) normalised in f64, or of a plane (b); a
-    /// cylinder's unit axis, (b − a) / |b − a| (`walls::unit_normal`, rounded to f32): the
+    /// cylinder's unit axis, (b − a) / |b − a| (`walls::primitive_normal`, rounded to f32): the
     /// direction its `CellSurface` is held along.
     pub normal: [f32; 3],
     pub _pad2: u32,

@@ -61,8 +61,8 @@ const DRAWS: u64 = 3;
 /// scatter of single heaps about their level's mean pooled over the levels: every moist level
 /// steeper than dry, and 5 wt % steeper than 0.2 wt %. The steps from 0.2 to 1 wt % and from 1 to
 /// 5 wt % (measured 0.065 and 0.061 in the sixteenth sitting, 0.033 and 0.065 in the
-/// twenty-second, after a change that moved only the last bits of wall distances) are each about
-/// that margin, so three fills cannot resolve them: they are printed, not asserted. The asperities
+/// twenty-second, after a change that moved only the last bits of wall distances) are at most
+/// about that margin, so three fills cannot resolve them: they are printed, not asserted. The asperities
 /// keep touching surfaces apart, so the force at contact grows with the bridge volume
 /// (S⁺ = (h/2) sqrt(R/V) falls) and levels off once V ≫ R h² (Halsey & Levine 1998); on smooth
 /// spheres Willett's force at contact, 2πRσ e^{f1(V*)}, changes little with the volume.

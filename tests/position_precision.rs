@@ -216,12 +216,12 @@ fn slide_a_stiff_lump(
 /// The lump slides down a plate tilted by 30°, 2 m square (`slide_a_stiff_lump`): as two triangles,
 /// and as an infinite plane through the plate's corner, 1.4 m away. It rests 3.1×10⁻⁸ m deep
 /// (m g cos α / k_n). The faces are met from their surface about the lump's grid cell
-/// (`CellSurface`), so the overlap is resolved as lengths of the cell's size are (3 cm: a unit in
-/// the last place is 1.9×10⁻⁹ m, 6 % of the overlap, and the distance takes a few such
-/// roundings): over 18,000 steps the normal force stays within 25 % of m g cos α (measured 8.0 %
+/// (`CellSurface`), so the overlap is resolved as lengths of the cell's size are (cells of
+/// 3.125 cm: lengths below that resolve to 1.9–3.7×10⁻⁹ m, 6–12 % of the overlap, and the
+/// distance takes a few such roundings): over 18,000 steps the normal force stays within 25 % of m g cos α (measured 8.0 %
 /// and 10.6 %) and averages it within 10⁻³ (measured 1.5×10⁻⁵). Before, the face was solved from
 /// the vertices moved to the centre, and the plane from its point moved there, each bringing the
-/// rounding of its distance (up to 1.2×10⁻⁷ m, four times the overlap), changing as the lump
+/// rounding of its distance (about 10⁻⁷ m, three times the overlap), changing as the lump
 /// moved: the force strayed up to 2.0 and 2.6 times m g cos α from it (this test on the code
 /// before the cell surfaces).
 #[test]
@@ -260,8 +260,8 @@ fn a_stiff_sphere_sliding_on_a_plate_metres_wide_keeps_its_overlap() {
 /// about its cell (`CellSurface`: ρ² − R² from the anchor's, computed in f64, plus terms of R
 /// times lengths of the cell's size), so over 18,000 steps the normal force stays within 25 % of
 /// m g (measured 2.2 %) and averages it within 10⁻³ (measured 2.7×10⁻⁶). Before, the distance
-/// from the axis was an f32 length of R's size, whose unit in the last place (6×10⁻⁸ m) is
-/// twice the overlap, and its rounding changed as the lump moved: the force strayed up to
+/// from the axis was an f32 length of R's size, whose unit in the last place at 0.485 m
+/// (3.0×10⁻⁸ m) is about the overlap, and its rounding changed as the lump moved: the force strayed up to
 /// 0.64 m g from it (this test on the code with only faces and planes held about the cell).
 #[test]
 fn a_stiff_sphere_sliding_in_a_drum_of_half_a_metre_keeps_its_overlap() {

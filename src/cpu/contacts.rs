@@ -239,7 +239,7 @@ fn wall_velocity(prim: &WallPrimitive, q: Vec3A) -> Vec3A {
 /// lemma), so an overlap far below the resolution of the coordinates is still measured. A face,
 /// a plane or a cylinder's curved surface is then met from its `surface` about the cell
 /// (`CellSurface`), which resolves the distance wherever the vertices, point or axis lie: moved
-/// from a metre away, a vertex brings the rounding of that distance, 6e-8 m, into the overlap,
+/// from a metre away, a vertex brings the rounding of that distance, about 1e-7 m, into the overlap,
 /// changing as x moves, and a cylinder's distance from its axis rounds to its radius's ulp.
 fn touching_point(
     prim: &WallPrimitive,
@@ -1121,11 +1121,12 @@ pub fn particle_contacts(inp: &ContactInputs, i: usize, out: ContactOutputs, scr
 
     // Wall contacts (`select_wall_contacts`), skipped where no primitive is binned to the cell and
     // no wall contact is held.
-    let wall_cell = inp.walls.cell_entries(inp.home_cells[i]);
+    let (wall_primitives, wall_surfaces) = inp.walls.cell_entries(inp.home_cells[i]);
     let body = Body { x, residual, v, omega, radius, mass, material };
-    let n_accepted = if wall_held > 0 || !wall_cell.0.is_empty() {
+    let n_accepted = if wall_held > 0 || !wall_primitives.is_empty() {
         let old_row = &out.wall_contacts[..wall_held];
-        select_wall_contacts(inp, &body, wall_cell, old_row, walls, &mut new_bridge_shares, &mut summary)
+        let cell = (wall_primitives, wall_surfaces);
+        select_wall_contacts(inp, &body, cell, old_row, walls, &mut new_bridge_shares, &mut summary)
     } else {
         0
     };

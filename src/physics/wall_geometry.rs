@@ -90,7 +90,7 @@ pub fn distance_from_plane(normal: Vec3A, surface: &CellSurface, x: Vec3A, resid
 /// ρ² − R² = (|w|² − R²) + (2w + d⊥)·d⊥, whose first term is computed once in f64; then
 /// ρ − R = (ρ² − R²)/(ρ + R). Each term is a product of R and a length of the cell's size, so the
 /// distance is resolved as in `distance_from_plane`, where the lengths of R's size themselves
-/// would round to R's ulp (3.7e-9 m at 5 cm, 3e-8 m at 0.5 m).
+/// would round to R's ulp (3.7e-9 m within 5 cm of the axis, 3e-8 m within 0.5 m, 6e-8 m beyond).
 pub fn offset_from_axis(axis: Vec3A, radius: f32, surface: &CellSurface, x: Vec3A, residual: Vec3A) -> (Vec3A, f32) {
     let d = (x - Vec3A::from(surface.anchor)) + residual;
     let across = d - axis * d.dot(axis);

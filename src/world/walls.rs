@@ -299,16 +299,16 @@ fn triangle_primitive(tri: [Vec3; 3], wall: u32, material: u32, surface_velocity
     })
 }
 
-/// `prim` with its `normal` set (`unit_normal`, rounded to f32).
+/// `prim` with its `normal` set (`primitive_normal`, rounded to f32).
 fn with_normal(mut prim: WallPrimitive) -> WallPrimitive {
-    prim.normal = unit_normal(&prim).as_vec3().into();
+    prim.normal = primitive_normal(&prim).as_vec3().into();
     prim
 }
 
 /// The unit normal of a triangle, (b − a) × (c − a), or of a plane, or a cylinder's unit axis,
 /// in f64 from their f32 points (exact to f64's rounding: the plane through the three f32
 /// vertices, the line through the two axis points).
-pub fn unit_normal(prim: &WallPrimitive) -> DVec3 {
+pub fn primitive_normal(prim: &WallPrimitive) -> DVec3 {
     let [a, b, c] = [prim.a, prim.b, prim.c].map(|q| Vec3::from(q).as_dvec3());
     match prim.kind {
         PRIMITIVE_TRIANGLE => (b - a).cross(c - a).normalize(),
@@ -482,7 +482,7 @@ pub fn bin_walls(primitives: &[WallPrimitive], grid: &GridSpec, max_radius: f32)
 
 /// The surface of a primitive about `anchor` (`CellSurface`), in f64 from its f32 points.
 fn cell_surface(prim: &WallPrimitive, anchor: Vec3) -> CellSurface {
-    let (n, a, o) = (unit_normal(prim), Vec3::from(prim.a).as_dvec3(), anchor.as_dvec3());
+    let (n, a, o) = (primitive_normal(prim), Vec3::from(prim.a).as_dvec3(), anchor.as_dvec3());
     if prim.kind == PRIMITIVE_CYLINDER {
         // From the exact offset, not the f32 one: the latter's rounding (a unit of R's) would
         // enter ρ² − R² as 2 δw·w, where the runtime's 2 w·d⊥ only brings 2 δw·d⊥.
@@ -617,8 +617,8 @@ mod tests {
     }
 
     /// The surface each cell holds of a triangle a metre wide, of a tilted plane through a point
-    /// a metre away and of a drum of R = 0.5 m on a tilted axis gives the distance of points
-    /// within reach of the cell, computed in f32 as the contact pass does (`distance_from_plane`,
+    /// a metre away and of a drum of R = 0.5 m on a tilted axis gives the distance of points in
+    /// the cell (up to half a cell from its centre along each axis), computed in f32 as the contact pass does (`distance_from_plane`,
     /// `offset_from_axis`), within four units in the last place of the cell size (1.5e-8 m here)
     /// of the exact distance from the plane through the f32 points or from the cylinder about the
     /// f32 axis (f64): the point's offset from the anchor is exact, and the products, sums, the
@@ -648,7 +648,7 @@ mod tests {
             let range = cells.offsets[cell as usize] as usize..cells.offsets[cell as usize + 1] as usize;
             for (&k, surface) in cells.items[range.clone()].iter().zip(&surfaces[range]) {
                 let p = &primitives[k as usize];
-                let (normal, a, n32) = (unit_normal(p), Vec3::from(p.a), Vec3A::from(p.normal));
+                let (normal, a, n32) = (primitive_normal(p), Vec3::from(p.a), Vec3A::from(p.normal));
                 let centre = grid.cell_center(cell).as_dvec3();
                 for _ in 0..10 {
                     let jitter = DVec3::new(rng.range(-1.0, 1.0), rng.range(-1.0, 1.0), rng.range(-1.0, 1.0));
