@@ -144,11 +144,12 @@ struct Touch {
 // a face, plane or curved surface from its surface about the cell (the CPU's touching_point).
 fn touching_point(prim: WallPrimitive, surface: CellSurface, x: vec3<f32>, residual: vec3<f32>, radius: f32) -> Touch {
     let a = (prim.a - x) - residual;
+    let b = (prim.b - x) - residual;
     var offset: vec3<f32>;
     var feature = FEATURE_FACE;
     let origin = vec3<f32>(0.0);
     if prim.kind == PRIMITIVE_TRIANGLE {
-        let cp = closest_point_on_triangle(origin, a, (prim.b - x) - residual, (prim.c - x) - residual);
+        let cp = closest_point_on_triangle(origin, a, b, (prim.c - x) - residual);
         offset = cp.point;
         feature = cp.feature;
         if feature == FEATURE_FACE {
@@ -161,7 +162,7 @@ fn touching_point(prim: WallPrimitive, surface: CellSurface, x: vec3<f32>, resid
         }
         offset = prim.normal * -distance;
     } else {
-        let cp = closest_point_on_cylinder(origin, a, (prim.b - x) - residual, prim.c.x, prim.c.y > 0.5);
+        let cp = closest_point_on_cylinder(origin, a, b, prim.c.x, prim.c.y > 0.5);
         if !cp.found {
             return Touch(vec3<f32>(0.0), 0u, false);
         }

@@ -65,7 +65,7 @@ pub struct ContactInputs<'a> {
     /// Whether some pair of particle materials has a bridge law (pairs apart may interact).
     pub can_bridge: bool,
     pub wall_table: &'a [ContactParams],
-    pub primitives: &'a [WallPrimitive],
+    /// The walls: their primitives, binned to cells with their surfaces about each.
     pub walls: &'a WallSet,
 }
 
@@ -94,7 +94,6 @@ impl<'a> ContactInputs<'a> {
             particle_table: &world.contacts.particle,
             can_bridge: world.contacts.particles_can_bridge(),
             wall_table: &world.contacts.wall,
-            primitives: &world.walls.primitives,
             walls: &world.walls,
         }
     }
@@ -249,11 +248,11 @@ fn touching_point(
     radius: f32,
 ) -> Option<(Vec3A, u32)> {
     let from_centre = |q: [f32; 3]| (Vec3A::from(q) - x) - residual;
-    let a = from_centre(prim.a);
     let normal = Vec3A::from(prim.normal);
     let (offset, feature) = match prim.kind {
         PRIMITIVE_TRIANGLE => {
-            let cp = closest_point_on_triangle(Vec3A::ZERO, a, from_centre(prim.b), from_centre(prim.c));
+            let cp =
+                closest_point_on_triangle(Vec3A::ZERO, from_centre(prim.a), from_centre(prim.b), from_centre(prim.c));
             if cp.feature == FEATURE_FACE {
                 (normal * -distance_from_plane(normal, surface, x, residual), FEATURE_FACE)
             } else {
@@ -270,7 +269,8 @@ fn touching_point(
         }
         _ => {
             let inside = prim.c[1] > 0.5;
-            let cp = closest_point_on_cylinder(Vec3A::ZERO, a, from_centre(prim.b), prim.c[0], inside)?;
+            let cp =
+                closest_point_on_cylinder(Vec3A::ZERO, from_centre(prim.a), from_centre(prim.b), prim.c[0], inside)?;
             if cp.feature == FEATURE_FACE || cp.feature == FEATURE_INNER_FACE {
                 // Stepped from the centre by the gap ρ − R, towards the axis from outside.
                 let (outwards, gap) = offset_from_axis(normal, prim.c[0], surface, x, residual);
@@ -495,11 +495,13 @@ fn select_wall_contacts(
     let bridge_reach = old_wall
         .iter()
         .filter(|s| s.bridge_volume > 0.0)
-        .map(|s| rupture_distance(s.bridge_volume, wall_table(&inp.primitives[s.primitive as usize]).contact_angle))
+        .map(|s| {
+            rupture_distance(s.bridge_volume, wall_table(&inp.walls.primitives[s.primitive as usize]).contact_angle)
+        })
         .fold(0.0f32, f32::max);
     let mut found = 0usize;
     for (&p, surface) in wall_cell.iter().zip(wall_surfaces) {
-        let prim = &inp.primitives[p as usize];
+        let prim = &inp.walls.primitives[p as usize];
         if let Some((offset, feature)) = touching_point(prim, surface, x, residual, radius + bridge_reach) {
             let point = x + offset;
             let cand = WallCandidate { distance2: offset.length_squared(), feature, primitive: p, point, offset };
@@ -524,7 +526,7 @@ fn select_wall_contacts(
     // De-duplicate: a triangle contact whose point lies on a nearer candidate's triangle is none
     // of its own (`lies_on_triangle`), and one that repeats an accepted contact is that contact.
     let triangle_contact = |cand: &WallCandidate| {
-        let prim = &inp.primitives[cand.primitive as usize];
+        let prim = &inp.walls.primitives[cand.primitive as usize];
         (prim.kind == PRIMITIVE_TRIANGLE).then(|| TriangleContact {
             point: cand.point,
             offset: cand.offset,
@@ -568,14 +570,14 @@ fn select_wall_contacts(
         if history_of[a] != usize::MAX {
             continue;
         }
-        let wall = inp.primitives[candidates[k].primitive as usize].wall;
+        let wall = inp.walls.primitives[candidates[k].primitive as usize].wall;
         let still_accepted =
             |primitive: u32| accepted[..n_accepted].iter().any(|&b| candidates[b].primitive == primitive);
         if let Some(n) = (0..old_wall.len()).find(|&n| {
             let s = &old_wall[n];
             !taken[n]
                 && s.primitive != EMPTY_SLOT
-                && inp.primitives[s.primitive as usize].wall == wall
+                && inp.walls.primitives[s.primitive as usize].wall == wall
                 && !still_accepted(s.primitive)
         }) {
             history_of[a] = n;
@@ -594,7 +596,7 @@ fn select_wall_contacts(
     let own_bridge = |history: usize| history != usize::MAX && old_wall[history].bridge_volume > 0.0;
     for (a, &k) in accepted[..n_accepted].iter().enumerate() {
         let cand = &candidates[k];
-        let table = wall_table(&inp.primitives[cand.primitive as usize]);
+        let table = wall_table(&inp.walls.primitives[cand.primitive as usize]);
         let gap = cand.distance2.sqrt() - radius;
         if gap < 0.0 {
             keep[a] = true;
@@ -626,7 +628,7 @@ fn select_wall_contacts(
         if holder.is_some_and(touches) {
             continue;
         }
-        let wall = inp.primitives[old_wall[n].primitive as usize].wall;
+        let wall = inp.walls.primitives[old_wall[n].primitive as usize].wall;
         let heir = (0..n_accepted).find(|&a| {
             keep[a]
                 && history_of[a] != usize::MAX
@@ -635,7 +637,7 @@ fn select_wall_contacts(
                 && !own_bridge(history_of[a])
                 && bridge_from[a] == usize::MAX
                 && touches(a)
-                && inp.primitives[candidates[accepted[a]].primitive as usize].wall == wall
+                && inp.walls.primitives[candidates[accepted[a]].primitive as usize].wall == wall
         });
         if let Some(a) = heir {
             bridge_from[a] = n;
@@ -664,18 +666,18 @@ fn deepest_shared_wedge(
     let (x, residual, radius) = (body.x, body.residual, body.radius);
     let in_wall = |wall: u32, point: Vec3A| {
         candidates.iter().any(|c| {
-            let prim = &inp.primitives[c.primitive as usize];
+            let prim = &inp.walls.primitives[c.primitive as usize];
             prim.wall == wall && lies_in_solid(prim, x, residual, point, radius)
         })
     };
-    let wall = inp.primitives[cand.primitive as usize].wall;
+    let wall = inp.walls.primitives[cand.primitive as usize].wall;
     let mut deepest = None::<(Vec3A, usize)>;
     for (b, &k) in nearer.iter().enumerate() {
         let other = &candidates[k];
         if let Some(point) = shared_wedge_point(other.offset, cand.offset, radius)
             && deepest.is_none_or(|(d, _)| point.length_squared() < d.length_squared())
             && in_wall(wall, point)
-            && in_wall(inp.primitives[other.primitive as usize].wall, point)
+            && in_wall(inp.walls.primitives[other.primitive as usize].wall, point)
         {
             deepest = Some((point, b));
         }
@@ -803,7 +805,7 @@ fn resolve_wall_contacts(
     let kept_contacts = || {
         accepted[..n_accepted].iter().enumerate().filter(|&(a, _)| keep[a]).map(|(a, &k)| {
             let cand = candidates[k];
-            let prim = &inp.primitives[cand.primitive as usize];
+            let prim = &inp.walls.primitives[cand.primitive as usize];
             (a, cand, prim, inp.wall_params(material, prim))
         })
     };

@@ -85,8 +85,9 @@ pub fn distance_from_plane(normal: Vec3A, surface: &CellSurface, x: Vec3A, resid
 }
 
 /// The direction of the full centre's offset ρ from a cylinder's axis (unit `axis`, `radius` R),
-/// and its distance ρ − R from the curved surface, from the cylinder's `surface` about the sphere's cell: with d⊥
-/// the part of (x − anchor) + residual across the axis and w = `from_axis`, ρ = w + d⊥ and
+/// and its distance ρ − R from the curved surface, from the cylinder's `surface` about the
+/// sphere's cell: with d⊥ the part of (x − anchor) + residual across the axis and
+/// w = `from_axis`, ρ = w + d⊥ and
 /// ρ² − R² = (|w|² − R²) + (2w + d⊥)·d⊥, whose first term is computed once in f64; then
 /// ρ − R = (ρ² − R²)/(ρ + R). Each term is a product of R and a length of the cell's size, so the
 /// distance is resolved as in `distance_from_plane`, where the lengths of R's size themselves
