@@ -81,8 +81,15 @@ struct CellSurface {
     anchor: vec3<f32>,
     offset: f32,
     from_axis: vec3<f32>,
-    _pad: u32,
+    from_start: f32,
+    from_end: f32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
+
+// Words a CellSurface takes where `wall_cells` packs them.
+const SURFACE_WORDS: u32 = 12u;
 
 struct ContactSlot {
     tangential_spring: vec3<f32>,

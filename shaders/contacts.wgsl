@@ -24,14 +24,14 @@
 @group(0) @binding(15) var<storage, read> contact_tables: array<ContactParams>;
 @group(0) @binding(16) var<storage, read> primitives: array<WallPrimitive>;
 // Packed by `gpu::contact_pass::pack_wall_cells`: [cell offsets (cells + 1)..., primitives...,
-// their cell surfaces (8 words each)...].
+// their cell surfaces (12 words each)...].
 @group(0) @binding(17) var<storage, read> wall_cells: array<u32>;
 
 // The CellSurface packed at `word` of `wall_cells`.
 fn cell_surface(word: u32) -> CellSurface {
     let anchor = vec3<f32>(wall_word(word), wall_word(word + 1u), wall_word(word + 2u));
     let from_axis = vec3<f32>(wall_word(word + 4u), wall_word(word + 5u), wall_word(word + 6u));
-    return CellSurface(anchor, wall_word(word + 3u), from_axis, 0u);
+    return CellSurface(anchor, wall_word(word + 3u), from_axis, wall_word(word + 7u), wall_word(word + 8u), 0u, 0u, 0u);
 }
 
 fn wall_word(word: u32) -> f32 {
@@ -152,8 +152,11 @@ fn touching_point(prim: WallPrimitive, surface: CellSurface, x: vec3<f32>, resid
         let cp = closest_point_on_triangle(origin, a, b, (prim.c - x) - residual);
         offset = cp.point;
         feature = cp.feature;
+        let distance = distance_from_plane(prim.normal, surface, x, residual);
         if feature == FEATURE_FACE {
-            offset = prim.normal * -distance_from_plane(prim.normal, surface, x, residual);
+            offset = prim.normal * -distance;
+        } else if feature == FEATURE_EDGE {
+            offset = cp.point - prim.normal * (dot(prim.normal, cp.point) + distance);
         }
     } else if prim.kind == PRIMITIVE_PLANE {
         let distance = distance_from_plane(prim.normal, surface, x, residual);
@@ -166,11 +169,16 @@ fn touching_point(prim: WallPrimitive, surface: CellSurface, x: vec3<f32>, resid
         if !cp.found {
             return Touch(vec3<f32>(0.0), 0u, false);
         }
-        offset = cp.point;
         feature = cp.feature;
-        if feature == FEATURE_FACE || feature == FEATURE_INNER_FACE {
+        // The CPU's touching_point says why: to the curved surface, the rim, or the disc alone.
+        if feature == FEATURE_DISC {
+            offset = prim.normal * -offset_from_end(prim.normal, surface, x, residual);
+        } else {
             let axis_offset = offset_from_axis(prim.normal, prim.c.x, surface, x, residual);
             offset = axis_offset.outwards * -axis_offset.gap;
+            if feature != FEATURE_FACE && feature != FEATURE_INNER_FACE {
+                offset = offset + prim.normal * -offset_from_end(prim.normal, surface, x, residual);
+            }
         }
     }
     return Touch(offset, feature, dot(offset, offset) < radius * radius);
@@ -496,7 +504,7 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
     let n_here = wall_cells[home_cell + 1u] - first_here;
     for (var q = 0u; q < n_here; q += 1u) {
         let p = wall_cells[items_base + first_here + q];
-        let touch = touching_point(primitives[p], cell_surface(surfaces_base + 8u * (first_here + q)), x, residual, radius + bridge_reach);
+        let touch = touching_point(primitives[p], cell_surface(surfaces_base + SURFACE_WORDS * (first_here + q)), x, residual, radius + bridge_reach);
         if !touch.found {
             continue;
         }

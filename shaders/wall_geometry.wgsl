@@ -100,6 +100,18 @@ fn offset_from_axis(axis: vec3<f32>, radius: f32, surface: CellSurface, x: vec3<
     return AxisOffset(rho / length, power / (length + radius));
 }
 
+// The full centre's distance along a cylinder's unit axis from the plane of its nearer end, from
+// the cylinder's surface about the sphere's cell (the CPU's physics::wall_geometry::offset_from_end).
+fn offset_from_end(axis: vec3<f32>, surface: CellSurface, x: vec3<f32>, residual: vec3<f32>) -> f32 {
+    let along = dot(axis, (x - surface.anchor) + residual);
+    let from_start = surface.from_start + along;
+    let from_end = surface.from_end + along;
+    if from_start + from_end < 0.0 {
+        return from_start;
+    }
+    return from_end;
+}
+
 // The closest point to p of a finite cylinder: a solid roll (`inside` false) or a drum, an open
 // shell acting from both sides. Within the axis span the curved surface (FEATURE_FACE from outside
 // the radius, FEATURE_INNER_FACE from within a drum's; none within a roll's); beyond an end a

@@ -138,7 +138,9 @@ pub struct WallPrimitive {
 /// to the rounding of lengths of the cell's size, however far the primitive's vertices, point or
 /// axis lie (physics.md, section 7). Face or plane: the signed distance of a point y is
 /// n·(y − anchor) − offset. Cylinder: with d⊥ the part of y − anchor across the axis, y's
-/// distance ρ from the axis has ρ² − R² = offset + (2 from_axis + d⊥)·d⊥. Mirrors `CellSurface`.
+/// distance ρ from the axis has ρ² − R² = offset + (2 from_axis + d⊥)·d⊥, and y lies
+/// from_start + u·(y − anchor) along the unit axis u from its start a, from_end + u·(y − anchor)
+/// from its end b (an end disc's plane). Mirrors `CellSurface`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct CellSurface {
@@ -148,7 +150,13 @@ pub struct CellSurface {
     pub offset: f32,
     /// Cylinder: the anchor's offset from the axis, across it (zero for faces and planes).
     pub from_axis: [f32; 3],
-    pub _pad: u32,
+    /// Cylinder: u·(anchor − a), the anchor's distance along the axis from its start.
+    pub from_start: f32,
+    /// Cylinder: u·(anchor − b), from its end.
+    pub from_end: f32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
 }
 
 /// Per-particle history of one particle-particle contact, keyed by the partner's persistent id.

@@ -86,7 +86,7 @@ fn wgsl_structs_mirror_the_rust_layouts() {
         WallPrimitive,
         [a, kind, b, wall, c, material, surface_velocity, _pad0, angular_velocity, _pad1, normal, _pad2]
     );
-    check_mirror!(m, CellSurface, [anchor, offset, from_axis, _pad]);
+    check_mirror!(m, CellSurface, [anchor, offset, from_axis, from_start, from_end, _pad0, _pad1, _pad2]);
     check_mirror!(m, ContactSlot, [tangential_spring, partner, rolling_torque, liquid_given]);
     check_mirror!(
         m,
@@ -141,6 +141,7 @@ fn wgsl_constants_match() {
     assert_eq!(value("FEATURE_DISC"), FEATURE_DISC);
     assert_eq!(value("FEATURE_INNER_FACE"), FEATURE_INNER_FACE);
     assert_eq!(value("FEATURE_INNER_EDGE"), FEATURE_INNER_EDGE);
+    assert_eq!(value("SURFACE_WORDS") as usize * 4, size_of::<CellSurface>());
     assert_eq!(value("WALL_PARTNER"), WALL_PARTNER);
     assert_eq!(value("WALL_NEW_CONTACT"), WALL_NEW_CONTACT);
     assert_eq!(value("WALL_TOUCHING"), WALL_TOUCHING);

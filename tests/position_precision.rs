@@ -213,17 +213,21 @@ fn slide_a_stiff_lump(
     (worst, mean - 1.0, (centre(cpu.state(), 0) - centre_at).dot(along))
 }
 
-/// The lump slides down a plate tilted by 30°, 2 m square (`slide_a_stiff_lump`): as two triangles,
-/// and as an infinite plane through the plate's corner, 1.4 m away. It rests 3.1×10⁻⁸ m deep
-/// (m g cos α / k_n). The faces are met from their surface about the lump's grid cell
-/// (`CellSurface`), so the overlap is resolved as lengths of the cell's size are (cells of
-/// 3.125 cm: lengths below that resolve to 1.9–3.7×10⁻⁹ m, 6–12 % of the overlap, and the
-/// distance takes a few such roundings): over 18,000 steps the normal force stays within 25 % of m g cos α (measured 8.0 %
-/// and 10.6 %) and averages it within 10⁻³ (measured 1.5×10⁻⁵). Before, the face was solved from
-/// the vertices moved to the centre, and the plane from its point moved there, each bringing the
-/// rounding of its distance (about 10⁻⁷ m, three times the overlap), changing as the lump
-/// moved: the force strayed up to 2.0 and 2.6 times m g cos α from it (this test on the code
-/// before the cell surfaces).
+/// The lump slides down a plate tilted by 30°, 2 m square (`slide_a_stiff_lump`): as two triangles;
+/// as the same two turned by 45°, so that it slides down the diagonal they share (an edge
+/// contact of both, the closest points interpolated between vertices a metre away); and as an
+/// infinite plane through the plate's corner, 1.4 m away. It rests 3.1×10⁻⁸ m deep
+/// (m g cos α / k_n). Faces, and an edge's part along the face's normal, are met from their
+/// surface about the lump's grid cell (`CellSurface`), so the overlap is resolved as lengths of
+/// the cell's size are (cells of 3.125 cm: lengths below that resolve to 1.9–3.7×10⁻⁹ m, 6–12 %
+/// of the overlap, and the distance takes a few such roundings): over 18,000 steps the normal
+/// force stays within 25 % of m g cos α (measured 8.8 %, 11.7 % and 10.6 %) and averages it
+/// within 10⁻³ (measured 1.5×10⁻⁵ at most). Before, the face was solved from the vertices moved
+/// to the centre, and the plane from its point moved there, each bringing the rounding of its
+/// distance (about 10⁻⁷ m, three times the overlap), changing as the lump moved: the force
+/// strayed up to 2.0 and 2.6 times m g cos α from it (this test on the code before the cell
+/// surfaces), and down the shared edge, met from the moved vertices until the twenty-third
+/// sitting, up to 1.86 times.
 #[test]
 fn a_stiff_sphere_sliding_on_a_plate_metres_wide_keeps_its_overlap() {
     let alpha = 30f64.to_radians();
@@ -232,10 +236,17 @@ fn a_stiff_sphere_sliding_on_a_plate_metres_wide_keeps_its_overlap() {
     let normal = along.cross(across);
     let corner = start - along - across;
     let plate = parallelogram_triangles(corner.into(), (2.0 * along).into(), (2.0 * across).into(), 1);
+    // The same plate turned by 45° about its normal: its two triangles share the diagonal from
+    // start − along to start + along, down which the lump slides.
+    let turned = parallelogram_triangles((start - along).into(), (along - across).into(), (along + across).into(), 1);
     let walls = [
         (
             "two triangles",
             json!([{"name": "plate", "material": "w", "shape": {"type": "stl", "file": mesh_stl("plate", &plate)}}]),
+        ),
+        (
+            "two triangles, down their shared edge",
+            json!([{"name": "plate", "material": "w", "shape": {"type": "stl", "file": mesh_stl("turned", &turned)}}]),
         ),
         (
             "a plane through the corner",
@@ -253,6 +264,34 @@ fn a_stiff_sphere_sliding_on_a_plate_metres_wide_keeps_its_overlap() {
         assert!(mean.abs() < 1e-3, "{label}: mean normal force off by {mean} of m g cos α");
         assert!(slid > 5e-3, "{label}: slid only {slid} m");
     }
+}
+
+/// The lump slides down the end disc of a roll of R = 0.5 m, its axis tilted by 30° (so the disc
+/// is), starting 0.25 m from the disc's centre. Its distance from the disc's plane is taken from the
+/// roll's ends as held about its cell (`CellSurface::from_start`, `from_end`), so over 18,000
+/// steps the normal force stays within 25 % of m g cos 30° (measured 12.7 %) and averages it
+/// within 10⁻³ (measured −6.3×10⁻⁷); the GPU ends the 2,000 settling steps in the CPU's state.
+/// Before, the disc was met from the axis' ends moved to the centre, bringing the rounding of
+/// their distance from it (the disc's centre 0.25 m away, the other end farther), and the force
+/// strayed up to 2.11 times m g cos 30° (this test on `29cff19`, before the ends were held about
+/// the cell).
+#[test]
+fn a_stiff_sphere_sliding_on_the_end_disc_of_a_wide_roll_keeps_its_overlap() {
+    let tilt = 30f64.to_radians();
+    let axis = glam::DVec3::new(tilt.sin(), 0.0, tilt.cos());
+    let end = glam::DVec3::new(0.45, 0.05, 0.3);
+    let start = end + glam::DVec3::new(0.0, 0.25, 0.0);
+    let roll = json!([{"name": "roll", "material": "w", "shape": {"type": "cylinder",
+        "axis_start": (end - 0.4 * axis).to_array(), "axis_end": end.to_array(), "radius": 0.5, "contact": "outside"}}]);
+    let domain = json!({"min": [0.0, 0.0, 0.0], "max": [0.9, 0.5, 0.6]});
+    // Up the disc's slope, across the axis.
+    let up = glam::DVec3::new(-tilt.cos(), 0.0, tilt.sin());
+    let (worst, mean, moved) = slide_a_stiff_lump(roll, domain, start, Vec3::ZERO, axis, tilt.cos(), up);
+    let slid = -moved;
+    println!("end disc: normal force within {worst:.3e} of m g cos α, mean {mean:+.2e}; slid {slid:.4} m");
+    assert!(worst < 0.25, "the normal force strayed {worst:.3e} from m g cos α");
+    assert!(mean.abs() < 1e-3, "mean normal force off by {mean} of m g cos α");
+    assert!(slid > 5e-3, "slid only {slid} m");
 }
 
 /// The lump slides at 0.1 m/s along the bottom of a drum of R = 0.5 m (axis along y), where it

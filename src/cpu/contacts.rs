@@ -22,8 +22,8 @@ use crate::layout::*;
 use crate::physics::capillary::{bridge_share, capillary_force, rupture_distance, viscous_bridge_force};
 use crate::physics::wall_geometry::{
     TriangleContact, closest_point_on_cylinder, closest_point_on_triangle, distance_from_plane,
-    distance_to_cylinder_solid, is_duplicate_contact, lies_on_triangle, offset_from_axis, same_point_tolerance,
-    shared_wedge_point,
+    distance_to_cylinder_solid, is_duplicate_contact, lies_on_triangle, offset_from_axis, offset_from_end,
+    same_point_tolerance, shared_wedge_point,
 };
 use crate::physics::{NormalContact, normal_force, rolling_torque, tangential_force};
 use crate::world::World;
@@ -235,8 +235,8 @@ fn wall_velocity(prim: &WallPrimitive, q: Vec3A) -> Vec3A {
 /// when it lies within `radius` (the sphere's, or the reach of a bridge): its offset from the
 /// centre, and the feature. The geometry is solved with the centre as origin, the points of the
 /// primitive moved there first ((q - x) - residual, exact for a point near x by Sterbenz's
-/// lemma), so an overlap far below the resolution of the coordinates is still measured. A face,
-/// a plane or a cylinder's curved surface is then met from its `surface` about the cell
+/// lemma): a vertex near the sphere is exact. A face, a plane, an edge's part along its face's normal and
+/// a cylinder's curved surface, rims and end discs are then met from its `surface` about the cell
 /// (`CellSurface`), which resolves the distance wherever the vertices, point or axis lie: moved
 /// from a metre away, a vertex brings the rounding of that distance, about 1e-7 m, into the overlap,
 /// changing as x moves, and a cylinder's distance from its axis rounds to its radius's ulp.
@@ -253,10 +253,14 @@ fn touching_point(
         PRIMITIVE_TRIANGLE => {
             let cp =
                 closest_point_on_triangle(Vec3A::ZERO, from_centre(prim.a), from_centre(prim.b), from_centre(prim.c));
-            if cp.feature == FEATURE_FACE {
-                (normal * -distance_from_plane(normal, surface, x, residual), FEATURE_FACE)
-            } else {
-                (cp.point, cp.feature)
+            let distance = distance_from_plane(normal, surface, x, residual);
+            match cp.feature {
+                FEATURE_FACE => (normal * -distance, FEATURE_FACE),
+                // An edge's point lies in the face's plane, but interpolated towards an end
+                // perhaps a metre away it carries that end's rounding: its part along the normal
+                // is the face's distance instead (a vertex, the near end itself, is exact).
+                FEATURE_EDGE => (cp.point - normal * (normal.dot(cp.point) + distance), FEATURE_EDGE),
+                _ => (cp.point, cp.feature),
             }
         }
         PRIMITIVE_PLANE => {
@@ -271,13 +275,19 @@ fn touching_point(
             let inside = prim.c[1] > 0.5;
             let cp =
                 closest_point_on_cylinder(Vec3A::ZERO, from_centre(prim.a), from_centre(prim.b), prim.c[0], inside)?;
-            if cp.feature == FEATURE_FACE || cp.feature == FEATURE_INNER_FACE {
-                // Stepped from the centre by the gap ρ − R, towards the axis from outside.
+            // Stepped from the centre by the gap ρ − R towards the axis (from outside) and, beyond
+            // an end, back to its plane: the curved surface, the rim, or the disc alone.
+            let to_surface = || {
                 let (outwards, gap) = offset_from_axis(normal, prim.c[0], surface, x, residual);
-                (outwards * -gap, cp.feature)
-            } else {
-                (cp.point, cp.feature)
-            }
+                outwards * -gap
+            };
+            let to_end_plane = || normal * -offset_from_end(normal, surface, x, residual);
+            let offset = match cp.feature {
+                FEATURE_FACE | FEATURE_INNER_FACE => to_surface(),
+                FEATURE_DISC => to_end_plane(),
+                _ => to_surface() + to_end_plane(),
+            };
+            (offset, cp.feature)
         }
     };
     if offset.length_squared() < radius * radius { Some((offset, feature)) } else { None }

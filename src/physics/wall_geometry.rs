@@ -102,6 +102,18 @@ pub fn offset_from_axis(axis: Vec3A, radius: f32, surface: &CellSurface, x: Vec3
     (rho / length, power / (length + radius))
 }
 
+/// The full centre's distance along a cylinder's unit `axis` from the plane of its nearer end,
+/// u·(x − end), from the cylinder's `surface` about the sphere's cell: from_start + u·d or
+/// from_end + u·d (d as in `offset_from_axis`), whichever is smaller in size; beyond an end that
+/// end's (beyond a both are negative and a's is the smaller, beyond b both positive). Resolved as
+/// in `distance_from_plane`, where moved from the end, whose centre may lie a radius away, it
+/// would round to the unit of that distance.
+pub fn offset_from_end(axis: Vec3A, surface: &CellSurface, x: Vec3A, residual: Vec3A) -> f32 {
+    let along = axis.dot((x - Vec3A::from(surface.anchor)) + residual);
+    let (from_start, from_end) = (surface.from_start + along, surface.from_end + along);
+    if from_start + from_end < 0.0 { from_start } else { from_end }
+}
+
 /// Closest point to p of a finite cylinder (axis a→b, radius): a solid roll (`inside` false) or a
 /// drum (`inside` true), an open shell of no thickness that acts from both sides, like a mesh.
 /// Where p projects within the axis span, the curved surface: a roll's from outside its radius

@@ -488,11 +488,14 @@ fn cell_surface(prim: &WallPrimitive, anchor: Vec3) -> CellSurface {
         // enter ρ² − R² as 2 δw·w, where the runtime's 2 w·d⊥ only brings 2 δw·d⊥.
         let across = (o - a) - n * (o - a).dot(n);
         let offset = across.length_squared() - (prim.c[0] as f64).powi(2);
+        let b = Vec3::from(prim.b).as_dvec3();
         return CellSurface {
             anchor: anchor.into(),
             offset: offset as f32,
             from_axis: across.as_vec3().into(),
-            _pad: 0,
+            from_start: n.dot(o - a) as f32,
+            from_end: n.dot(o - b) as f32,
+            ..Default::default()
         };
     }
     CellSurface { anchor: anchor.into(), offset: n.dot(a - o) as f32, ..Default::default() }
@@ -624,10 +627,16 @@ mod tests {
     /// f32 axis (f64): the point's offset from the anchor is exact, and the products, sums, the
     /// offset's rounding and the subtraction each round by at most half a unit of lengths of the
     /// cell's size (the drum's terms by R times that, divided by about 2R). Measured 1.8, 1.8 and
-    /// 3.0 units; from the points moved to x, as before, 1.3e-7, 9.6e-8 and 1.0e-7 m.
+    /// 3.0 units; from the points moved to x, as before, 1.3e-7, 9.6e-8 and 1.0e-7 m. Within a cell
+    /// size of the drum's ends, the distance along the axis from the nearer end's plane
+    /// (`offset_from_end`, an end disc's or a rim's part along the axis) likewise, against the
+    /// axial part of the rim's point solved from the moved axis before: measured 1.1 units
+    /// (4.1e-9 m, at 2,715 points) against 2.6e-7 m.
     #[test]
     fn cell_surfaces_give_distances_to_the_rounding_of_the_cell_size() {
-        use crate::physics::wall_geometry::{distance_from_plane, offset_from_axis};
+        use crate::physics::wall_geometry::{
+            closest_point_on_cylinder, distance_from_plane, offset_from_axis, offset_from_end,
+        };
         let grid = GridSpec::covering(Vec3::ZERO, Vec3::splat(1.2), 0.04);
         let prim = |kind, a: [f32; 3], b: [f32; 3], c: [f32; 3]| {
             with_normal(WallPrimitive { kind, a, b, c, ..Default::default() })
@@ -643,7 +652,8 @@ mod tests {
         let ulp = |d: f32| (d.next_up() - d) as f64;
         let bound = 4.0 * ulp(grid.cell_size);
         let mut rng = Rng::new(11);
-        let (mut worst, mut worst_before, mut tested) = ([0.0f64; 3], [0.0f64; 3], [0usize; 3]);
+        // Triangle, plane, drum, the drum's ends.
+        let (mut worst, mut worst_before, mut tested) = ([0.0f64; 4], [0.0f64; 4], [0usize; 4]);
         for cell in 0..grid.num_cells() as u32 {
             let range = cells.offsets[cell as usize] as usize..cells.offsets[cell as usize + 1] as usize;
             for (&k, surface) in cells.items[range.clone()].iter().zip(&surfaces[range]) {
@@ -663,19 +673,33 @@ mod tests {
                         let got = distance_from_plane(n32, surface, x.into(), Vec3A::ZERO);
                         (normal.dot(from_a), got, -n32.dot(Vec3A::from(a) - Vec3A::from(x)))
                     };
-                    let kind = k as usize;
-                    worst[kind] = worst[kind].max((got as f64 - exact).abs());
-                    worst_before[kind] = worst_before[kind].max((before as f64 - exact).abs());
-                    tested[kind] += 1;
+                    let mut record = |kind: usize, exact: f64, got: f32, before: f32| {
+                        worst[kind] = worst[kind].max((got as f64 - exact).abs());
+                        worst_before[kind] = worst_before[kind].max((before as f64 - exact).abs());
+                        tested[kind] += 1;
+                    };
+                    record(k as usize, exact, got, before);
+                    // Beyond an end, within a cell size of its plane: the rim's and disc's part.
+                    let beyond = [a, Vec3::from(p.b)].map(|end| normal.dot(x.as_dvec3() - end.as_dvec3()));
+                    let beyond = if beyond[0] < 0.0 { beyond[0] } else { beyond[1].max(0.0) };
+                    if p.kind == PRIMITIVE_CYLINDER && beyond != 0.0 && beyond.abs() < grid.cell_size as f64 {
+                        let got = offset_from_end(n32, surface, x.into(), Vec3A::ZERO);
+                        let moved = |q: [f32; 3]| Vec3A::from(q) - Vec3A::from(x);
+                        // The rim's point lies on the end's plane: minus its axial part is x's distance.
+                        if let Some(rim) = closest_point_on_cylinder(Vec3A::ZERO, moved(p.a), moved(p.b), p.c[0], true)
+                        {
+                            record(3, beyond, got, -n32.dot(rim.point));
+                        }
+                    }
                 }
             }
         }
         println!(
-            "triangle, plane, drum: largest error {:.2e}, {:.2e}, {:.2e} m (bound {bound:.2e}); from the moved \
-             points {:.2e}, {:.2e}, {:.2e} m; {tested:?} points",
-            worst[0], worst[1], worst[2], worst_before[0], worst_before[1], worst_before[2]
+            "triangle, plane, drum, drum's ends: largest error {:.2e}, {:.2e}, {:.2e}, {:.2e} m (bound {bound:.2e}); \
+             from the moved points {:.2e}, {:.2e}, {:.2e}, {:.2e} m; {tested:?} points",
+            worst[0], worst[1], worst[2], worst[3], worst_before[0], worst_before[1], worst_before[2], worst_before[3]
         );
-        assert!(tested.iter().all(|&n| n > 10_000), "too few points: {tested:?}");
+        assert!(tested[..3].iter().all(|&n| n > 10_000) && tested[3] > 1_000, "too few points: {tested:?}");
         assert!(worst.iter().all(|&e| e <= bound), "errors {worst:?} beyond {bound:e} m");
     }
 }
