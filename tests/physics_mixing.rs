@@ -345,3 +345,94 @@ fn a_sphere_rocking_on_another_material_oscillates_at_the_mixed_tangential_stiff
         assert!(rel(measured, period) < 1e-3, "{law:?}: period {measured}");
     }
 }
+
+/// The moisture of one particle material in `unlike_moist_spheres_settle_where_the_mixed_bridge_holds_them`.
+#[derive(Clone, Copy)]
+struct Moisture {
+    water_wt_pct: f64,
+    surface_tension: f64,
+    contact_angle_deg: f64,
+    asperity_height: f64,
+}
+
+impl Moisture {
+    fn json(&self, law: &str) -> Value {
+        json!({"water_content_wt_pct": self.water_wt_pct, "surface_tension": self.surface_tension,
+               "contact_angle_deg": self.contact_angle_deg, "asperity_height": self.asperity_height,
+               "bridge_force_law": law})
+    }
+
+    /// The liquid a sphere of `solid` and `radius` carries, w m / ρ_water [m³].
+    fn liquid(&self, solid: Solid, radius: f64) -> f64 {
+        self.water_wt_pct / 100.0 * mass(solid, radius) / 1000.0
+    }
+}
+
+/// Two unlike moist spheres (5 and 2.5 mm, 2500 and 7800 kg/m³, 1 and 2 wt % water, σ 0.072 and
+/// 0.05 N/m, θ 20° and 50°, asperities 50 and 30 µm, and their own stiffnesses) meet slowly
+/// without gravity and settle where the mixed spring balances the bridge's pull. The bridge is
+/// mixed as case-format.md says: the mean σ, the angle whose cosine is the mean of the cosines,
+/// the asperity heights summed (the law evaluated at that separation), and the liquid of both
+/// shares, V = s(r_a, r_b) V_a + s(r_b, r_a) V_b (`bridge_share`, V = w m / ρ_water). The pull is
+/// computed here from those values with the law's own function, and the overlap must be
+/// F / k (linear, k the harmonic mean) or (3 F / (4 E* sqrt(R*)))^(2/3) (Hertz) within 1 %.
+/// Measured within 2.4×10⁻⁵. Each rule matters by more than the tolerance here: the plain mean
+/// angle (35° against 37.7°) would give 4.3 % more pull, the larger asperity alone 3.0 %, either
+/// material's σ 18 %.
+#[test]
+fn unlike_moist_spheres_settle_where_the_mixed_bridge_holds_them() {
+    use granflow::physics::capillary::{bridge_share, toroidal_force, willett_force};
+    let wet = [
+        Moisture { water_wt_pct: 1.0, surface_tension: 0.072, contact_angle_deg: 20.0, asperity_height: 50e-6 },
+        Moisture { water_wt_pct: 2.0, surface_tension: 0.05, contact_angle_deg: 50.0, asperity_height: 30e-6 },
+    ];
+    for (law, bridge_law) in [(Law::Linear, "willett"), (Law::Linear, "toroidal"), (Law::Hertz, "willett")] {
+        // Soft spheres, so that the overlap is resolved far below the centres' rounding.
+        let [a, b, w] = solids(law).map(|s| Solid { stiffness: s.stiffness / 100.0, ..s.with_restitution(0.3) });
+        let mut case = case_with(law, [a, b, w], json!([]), [0.0; 3], 0.02);
+        for (name, moisture) in ["a", "b"].into_iter().zip(wet) {
+            case["materials"][name]["moisture"] = moisture.json(bridge_law);
+        }
+        let world = world(&case);
+        let approach = Vec3::new(0.002, 0.0, 0.0);
+        let gap = 1e-4f32;
+        let spheres = [
+            world.kinds[0].particle(Vec3::new(-(RADIUS_A as f32 + gap), 0.0, MEET as f32), RADIUS_A as f32, approach),
+            world.kinds[1].particle(Vec3::new(RADIUS_B as f32 + gap, 0.0, MEET as f32), RADIUS_B as f32, -approach),
+        ];
+        let mut s = stepper(&world, &spheres, 1);
+        step(&mut s, (0.2 / world.timing.dt) as usize);
+
+        let volume = bridge_share(RADIUS_A as f32, RADIUS_B as f32) as f64 * wet[0].liquid(a, RADIUS_A)
+            + bridge_share(RADIUS_B as f32, RADIUS_A as f32) as f64 * wet[1].liquid(b, RADIUS_B);
+        let sigma = 0.5 * (wet[0].surface_tension + wet[1].surface_tension);
+        let cosines = wet.map(|m| m.contact_angle_deg.to_radians().cos());
+        let theta = (0.5 * (cosines[0] + cosines[1])).acos();
+        let separation = wet[0].asperity_height + wet[1].asperity_height;
+        let force_law = if bridge_law == "toroidal" { toroidal_force } else { willett_force };
+        let pull =
+            force_law(volume as f32, separation as f32, RADIUS_A as f32, RADIUS_B as f32, sigma as f32, theta as f32)
+                as f64;
+        let stiffness = mixed_stiffness(law, a, b);
+        let expected = match law {
+            Law::Linear => pull / stiffness,
+            Law::Hertz => {
+                let r_eff = RADIUS_A * RADIUS_B / (RADIUS_A + RADIUS_B);
+                (3.0 * pull / (4.0 * stiffness * r_eff.sqrt())).powf(2.0 / 3.0)
+            }
+        };
+        let state = s.state();
+        let p = &state.particles;
+        let overlap = RADIUS_A + RADIUS_B - (centre(state, 1) - centre(state, 0)).length();
+        let held = p.bridge_volume(0, p.id[1]) as f64;
+        let speed = (p.velocity[1] - p.velocity[0]).truncate().length();
+        println!(
+            "{law:?} {bridge_law}: overlap {overlap:.5e} m, expected {expected:.5e} m ({:+.2e}; pull {pull:.4e} N); \
+             bridge {held:.5e} m³ against {volume:.5e} m³; relative speed {speed:.1e} m/s",
+            overlap / expected - 1.0
+        );
+        assert!(rel(held, volume) < 1e-5, "{law:?} {bridge_law}: the bridge holds {held:e} m³, not {volume:e} m³");
+        assert!(p.bridge_volume(1, p.id[0]) as f64 == held, "both sides see the same bridge");
+        assert!(rel(overlap, expected) < 0.01, "{law:?} {bridge_law}: overlap {overlap:e}, expected {expected:e}");
+    }
+}

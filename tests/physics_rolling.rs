@@ -5,7 +5,10 @@
 //! then swings back by the elastic recoil of the EPSD spring and its overshoot, and comes to rest
 //! where the spring is unwound (each within 2 %). Every test runs with linear and with Hertz
 //! contacts: the regimes and distances do not depend on the normal law, the recoil does through
-//! the tangent stiffness S_n at the resting overlap.
+//! the tangent stiffness S_n at the resting overlap. Every test runs with a sphere and wall of one
+//! material and of two, whose pair takes the mean μ, μ_r and η_r: the recoil's overshoot is set
+//! by η_r (with the sphere's 0.1 instead of the mean 0.3 it would swing back 26 % farther, with
+//! the wall's 0.5 15 % less).
 
 mod support;
 
@@ -24,13 +27,24 @@ fn mass() -> f64 {
     2500.0 * 4.0 / 3.0 * std::f64::consts::PI * (RADIUS as f64).powi(3)
 }
 
-/// The sphere's material and the wall's for the slope tests: alike, with `FRICTION` and `ROLLING`;
-/// or unlike, μ 0.2 and μ_r 0.05 on a wall of μ 0.4 and μ_r 0.15, whose pair takes the means
-/// (case-format.md, "How a material pair is resolved"), which are again `FRICTION` and `ROLLING`.
+/// The sphere's material and the wall's: alike, with `FRICTION`, `ROLLING` and the default η_r;
+/// or unlike, μ 0.2, μ_r 0.05 and η_r 0.1 on a wall of μ 0.4, μ_r 0.15 and η_r 0.5, whose pair
+/// takes the means (case-format.md, "How a material pair is resolved"), which are again
+/// `FRICTION`, `ROLLING` and `DEFAULT_ROLLING_DAMPING`.
 const PAIRINGS: [Pairing; 2] = [
     ("alike", |law| [law.material(0.5, FRICTION, ROLLING), law.material(0.5, FRICTION, ROLLING)]),
-    ("unlike", |law| [law.material(0.5, 0.2, 0.05), law.material(0.5, 0.4, 0.15)]),
+    ("unlike", |law| {
+        [
+            with_rolling_damping(law.material(0.5, 0.2, 0.05), 0.1),
+            with_rolling_damping(law.material(0.5, 0.4, 0.15), 0.5),
+        ]
+    }),
 ];
+
+fn with_rolling_damping(mut material: serde_json::Value, rolling_damping: f64) -> serde_json::Value {
+    material["rolling_damping"] = rolling_damping.into();
+    material
+}
 
 /// A pairing's name and its [sphere, wall] materials for a law.
 type Pairing = (&'static str, fn(Law) -> [serde_json::Value; 2]);
@@ -116,14 +130,16 @@ fn slides_beyond_the_slip_angle() {
 
 #[test]
 fn rolling_sphere_stops_at_the_predicted_distance() {
-    for law in LAWS {
-        stops_at_the_predicted_distance(law);
+    for (law, (pairing, materials)) in LAWS.into_iter().flat_map(|law| PAIRINGS.map(|p| (law, p))) {
+        stops_at_the_predicted_distance(law, pairing, materials(law));
     }
 }
 
-fn stops_at_the_predicted_distance(law: Law) {
+fn stops_at_the_predicted_distance(law: Law, pairing: &str, [sphere_material, wall_material]: [serde_json::Value; 2]) {
     let v0 = 0.2f32;
-    let world = world(&base_case(law.material(0.5, FRICTION, ROLLING), [0.0, 0.0, -G], floor_plane(), 0.02));
+    let mut case = base_case(sphere_material, [0.0, 0.0, -G], floor_plane(), 0.02);
+    case["wall_materials"]["w"] = wall_material;
+    let world = world(&case);
     let Resting { overlap: resting_overlap, stiffness: resting_stiffness, .. } =
         resting_on_wall(&world, mass() * G, RADIUS as f64);
     let settled = RADIUS as f64 - resting_overlap;
@@ -161,16 +177,16 @@ fn stops_at_the_predicted_distance(law: Law) {
     let rolling_speed = v0 as f64 - extra / (1.4 * m * r);
     let expected = 7.0 * rolling_speed.powi(2) / (10.0 * ROLLING * G);
     println!(
-        "{law:?}: {below_cap} steps below the cap, {:.3} % of v0 lost to the winding dashpot",
+        "{law:?}, {pairing}: {below_cap} steps below the cap, {:.3} % of v0 lost to the winding dashpot",
         (1.0 - rolling_speed / v0 as f64) * 100.0
     );
     println!(
-        "{law:?}: stopped after {distance:.5} m, theory {expected:.5} m ({:+.3} %), final v = {:.2e} m/s",
+        "{law:?}, {pairing}: stopped after {distance:.5} m, theory {expected:.5} m ({:+.3} %), final v = {:.2e} m/s",
         (distance / expected - 1.0) * 100.0,
         p.velocity[0].x
     );
-    assert!(rel(distance, expected) < 0.01, "{law:?}");
-    assert!(p.velocity[0].x.abs() < 1e-4, "{law:?}");
+    assert!(rel(distance, expected) < 0.01, "{law:?}, {pairing}");
+    assert!(p.velocity[0].x.abs() < 1e-4, "{law:?}, {pairing}");
     // Once stopped, the EPSD spring, wound to M_max = μ_r R F_n, gives its angle M_max / k_r back
     // (k_r = 2.25 S_n μ_r² R², S_n at the resting overlap) as a damped oscillation of damping ratio
     // η_r about the contact point: the first swing back overshoots by exp(-π η_r / sqrt(1 - η_r²)),
@@ -180,12 +196,12 @@ fn stops_at_the_predicted_distance(law: Law) {
         (-std::f64::consts::PI * DEFAULT_ROLLING_DAMPING / (1.0 - DEFAULT_ROLLING_DAMPING.powi(2)).sqrt()).exp();
     let (swing, rest) = ((largest - smallest_since) * RADIUS as f64, (largest - angle) * RADIUS as f64);
     println!(
-        "{law:?}: after stopping: swung back {swing:.4e} m, theory {:.4e} m ({:+.2} %); at rest {rest:.4e} m back, \
+        "{law:?}, {pairing}: after stopping: swung back {swing:.4e} m, theory {:.4e} m ({:+.2} %); at rest {rest:.4e} m back, \
          theory {unwound:.4e} m ({:+.2} %)",
         unwound * (1.0 + overshoot),
         (swing / (unwound * (1.0 + overshoot)) - 1.0) * 100.0,
         (rest / unwound - 1.0) * 100.0
     );
-    assert!(rel(swing, unwound * (1.0 + overshoot)) < 0.02, "{law:?}");
-    assert!(rel(rest, unwound) < 0.02, "{law:?}");
+    assert!(rel(swing, unwound * (1.0 + overshoot)) < 0.02, "{law:?}, {pairing}");
+    assert!(rel(rest, unwound) < 0.02, "{law:?}, {pairing}");
 }
