@@ -83,9 +83,7 @@ struct CellSurface {
     from_axis: vec3<f32>,
     from_start: f32,
     from_end: f32,
-    _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
+    edge_offsets: array<f32, 3>,
 }
 
 // Words a CellSurface takes where `wall_cells` packs them.

@@ -31,7 +31,8 @@
 fn cell_surface(word: u32) -> CellSurface {
     let anchor = vec3<f32>(wall_word(word), wall_word(word + 1u), wall_word(word + 2u));
     let from_axis = vec3<f32>(wall_word(word + 4u), wall_word(word + 5u), wall_word(word + 6u));
-    return CellSurface(anchor, wall_word(word + 3u), from_axis, wall_word(word + 7u), wall_word(word + 8u), 0u, 0u, 0u);
+    let edge_offsets = array<f32, 3>(wall_word(word + 9u), wall_word(word + 10u), wall_word(word + 11u));
+    return CellSurface(anchor, wall_word(word + 3u), from_axis, wall_word(word + 7u), wall_word(word + 8u), edge_offsets);
 }
 
 fn wall_word(word: u32) -> f32 {
@@ -156,7 +157,9 @@ fn touching_point(prim: WallPrimitive, surface: CellSurface, x: vec3<f32>, resid
         if feature == FEATURE_FACE {
             offset = prim.normal * -distance;
         } else if feature == FEATURE_EDGE {
-            offset = cp.point - prim.normal * (dot(prim.normal, cp.point) + distance);
+            let outwards = edge_normal(prim, cp.edge);
+            let outside = distance_from_edge(outwards, cp.edge, surface, x, residual);
+            offset = prim.normal * -distance - outwards * outside;
         }
     } else if prim.kind == PRIMITIVE_PLANE {
         let distance = distance_from_plane(prim.normal, surface, x, residual);

@@ -4,6 +4,8 @@
 struct ClosestPoint {
     point: vec3<f32>,
     feature: u32,
+    // Which edge holds an edge point: 0 ab, 1 bc, 2 ca (0 otherwise).
+    edge: u32,
 }
 
 // Triangle abc relabelled, keeping its cycle, from the vertex opposite its longest edge, whose two
@@ -12,6 +14,8 @@ struct Triangle {
     a: vec3<f32>,
     b: vec3<f32>,
     c: vec3<f32>,
+    // The relabelled triangle's first edge, as an edge of the caller's abc.
+    first_edge: u32,
 }
 
 fn from_largest_angle(a: vec3<f32>, b: vec3<f32>, c: vec3<f32>) -> Triangle {
@@ -22,12 +26,12 @@ fn from_largest_angle(a: vec3<f32>, b: vec3<f32>, c: vec3<f32>) -> Triangle {
     let bc2 = dot(bc, bc);
     let ca2 = dot(ca, ca);
     if ab2 >= bc2 && ab2 >= ca2 {
-        return Triangle(c, a, b);
+        return Triangle(c, a, b, 2u);
     }
     if bc2 >= ca2 {
-        return Triangle(a, b, c);
+        return Triangle(a, b, c, 0u);
     }
-    return Triangle(b, c, a);
+    return Triangle(b, c, a, 1u);
 }
 
 fn closest_point_on_triangle(p: vec3<f32>, a_in: vec3<f32>, b_in: vec3<f32>, c_in: vec3<f32>) -> ClosestPoint {
@@ -41,45 +45,68 @@ fn closest_point_on_triangle(p: vec3<f32>, a_in: vec3<f32>, b_in: vec3<f32>, c_i
     let d1 = dot(ab, ap);
     let d2 = dot(ac, ap);
     if d1 <= 0.0 && d2 <= 0.0 {
-        return ClosestPoint(a, FEATURE_VERTEX);
+        return ClosestPoint(a, FEATURE_VERTEX, 0u);
     }
     let bp = p - b;
     let d3 = dot(ab, bp);
     let d4 = dot(ac, bp);
     if d3 >= 0.0 && d4 <= d3 {
-        return ClosestPoint(b, FEATURE_VERTEX);
+        return ClosestPoint(b, FEATURE_VERTEX, 0u);
     }
     let vc = d1 * d4 - d3 * d2;
     if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
         let v = d1 / (d1 - d3);
-        return ClosestPoint(a + ab * v, FEATURE_EDGE);
+        return ClosestPoint(a + ab * v, FEATURE_EDGE, t.first_edge);
     }
     let cp = p - c;
     let d5 = dot(ab, cp);
     let d6 = dot(ac, cp);
     if d6 >= 0.0 && d5 <= d6 {
-        return ClosestPoint(c, FEATURE_VERTEX);
+        return ClosestPoint(c, FEATURE_VERTEX, 0u);
     }
     let vb = d5 * d2 - d1 * d6;
     if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
         let w = d2 / (d2 - d6);
-        return ClosestPoint(a + ac * w, FEATURE_EDGE);
+        return ClosestPoint(a + ac * w, FEATURE_EDGE, (t.first_edge + 2u) % 3u);
     }
     let va = d3 * d6 - d5 * d4;
     if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
         let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-        return ClosestPoint(b + (c - b) * w, FEATURE_EDGE);
+        return ClosestPoint(b + (c - b) * w, FEATURE_EDGE, (t.first_edge + 1u) % 3u);
     }
     let denom = 1.0 / (va + vb + vc);
     let v = vb * denom;
     let w = vc * denom;
-    return ClosestPoint(a + ab * v + ac * w, FEATURE_FACE);
+    return ClosestPoint(a + ab * v + ac * w, FEATURE_FACE, 0u);
 }
 
 // Signed distance of the full centre (x plus residual) from a face or plane along its unit normal,
 // from its plane about the sphere's cell (the CPU's physics::wall_geometry::distance_from_plane).
 fn distance_from_plane(normal: vec3<f32>, surface: CellSurface, x: vec3<f32>, residual: vec3<f32>) -> f32 {
     return dot(normal, (x - surface.anchor) + residual) - surface.offset;
+}
+
+// The unit normal, in the face's plane, out of a triangle across its edge (0 ab, 1 bc, 2 ca)
+// (the CPU's physics::wall_geometry::edge_normal).
+fn edge_normal(prim: WallPrimitive, edge: u32) -> vec3<f32> {
+    var q0 = prim.a;
+    var q1 = prim.b;
+    if edge == 1u {
+        q0 = prim.b;
+        q1 = prim.c;
+    } else if edge == 2u {
+        q0 = prim.c;
+        q1 = prim.a;
+    }
+    let outwards = cross(q1 - q0, prim.normal);
+    return outwards / sqrt(dot(outwards, outwards));
+}
+
+// Signed distance of the full centre, within the face's plane, outside a triangle's edge line, from
+// the edge's line about the sphere's cell (the CPU's physics::wall_geometry::distance_from_edge).
+fn distance_from_edge(edge_normal: vec3<f32>, edge: u32, surface: CellSurface, x: vec3<f32>, residual: vec3<f32>) -> f32 {
+    var offsets = surface.edge_offsets;
+    return dot(edge_normal, (x - surface.anchor) + residual) - offsets[edge];
 }
 
 struct AxisOffset {

@@ -140,7 +140,8 @@ pub struct WallPrimitive {
 /// n·(y − anchor) − offset. Cylinder: with d⊥ the part of y − anchor across the axis, y's
 /// distance ρ from the axis has ρ² − R² = offset + (2 from_axis + d⊥)·d⊥, and y lies
 /// from_start + u·(y − anchor) along the unit axis u from its start a, from_end + u·(y − anchor)
-/// from its end b (an end disc's plane). Mirrors `CellSurface`.
+/// from its end b (an end disc's plane). Triangle edge k: y lies m_k·(y − anchor) −
+/// edge_offsets[k] outside its line, within the face's plane. Mirrors `CellSurface`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct CellSurface {
@@ -154,9 +155,10 @@ pub struct CellSurface {
     pub from_start: f32,
     /// Cylinder: u·(anchor − b), from its end.
     pub from_end: f32,
-    pub _pad0: u32,
-    pub _pad1: u32,
-    pub _pad2: u32,
+    /// Triangle: m_k·(q_k − anchor) for its edges k = ab, bc, ca, from vertex q_k along the edge's
+    /// outward normal in the face's plane (exact, in f64; the contact pass takes the f32
+    /// `wall_geometry::edge_normal`).
+    pub edge_offsets: [f32; 3],
 }
 
 /// Per-particle history of one particle-particle contact, keyed by the partner's persistent id.

@@ -86,7 +86,7 @@ fn wgsl_structs_mirror_the_rust_layouts() {
         WallPrimitive,
         [a, kind, b, wall, c, material, surface_velocity, _pad0, angular_velocity, _pad1, normal, _pad2]
     );
-    check_mirror!(m, CellSurface, [anchor, offset, from_axis, from_start, from_end, _pad0, _pad1, _pad2]);
+    check_mirror!(m, CellSurface, [anchor, offset, from_axis, from_start, from_end, edge_offsets]);
     check_mirror!(m, ContactSlot, [tangential_spring, partner, rolling_torque, liquid_given]);
     check_mirror!(
         m,

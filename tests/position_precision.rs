@@ -314,3 +314,34 @@ fn a_stiff_sphere_sliding_in_a_drum_of_half_a_metre_keeps_its_overlap() {
     assert!(mean.abs() < 1e-3, "mean normal force off by {mean} of m g");
     assert!(slid > 5e-3, "slid only {slid} m");
 }
+
+/// The lump slides at 0.1 m/s along the ridge of a roof: two triangles 1.7 m long and 1 m wide,
+/// falling away at 30° on either side of the edge they share (level, at 30° to y), an edge
+/// contact of both whose point lies 30° off their faces' normals, so the part within the face's
+/// plane counts. That part is taken from the edge's line as held about the cell
+/// (`CellSurface::edge_offsets`), so over 18,000 steps the normal force stays within 25 % of m g
+/// (measured 5.7 %) and averages it within 10⁻³ (measured −5.2×10⁻⁶); the GPU ends the 2,000
+/// settling steps in the CPU's state. Before, that part was solved from the vertices moved to
+/// the centre, bringing the rounding of their distance (the far vertices a metre away), and the
+/// force strayed up to 0.55 m g (this test on `b40ade1`).
+#[test]
+fn a_stiff_sphere_sliding_along_the_ridge_of_wide_triangles_keeps_its_overlap() {
+    // The ridge runs level at 30° to y through the start, the faces fall away from it.
+    let start = glam::DVec3::new(0.45, 0.2, 0.3);
+    let along = glam::DVec3::new(0.5, 3f64.sqrt() / 2.0, 0.0);
+    let across = along.cross(glam::DVec3::Z);
+    let fall = 30f64.to_radians();
+    let (a, b) = (start - 0.9 * along, start + 0.8 * along);
+    let eave = |side: f64| start + 0.1 * along + side * fall.cos() * across - fall.sin() * glam::DVec3::Z;
+    // Each triangle faces up.
+    let facing_up = |[a, b, c]: [glam::DVec3; 3]| if (b - a).cross(c - a).z > 0.0 { [a, b, c] } else { [a, c, b] };
+    let roof = [[a, b, eave(1.0)], [a, b, eave(-1.0)]].map(|t| facing_up(t).map(|v| v.to_array()));
+    let wall = json!([{"name": "roof", "material": "w", "shape": {"type": "stl", "file": mesh_stl("roof", &roof)}}]);
+    let domain = json!({"min": [0.0, 0.0, 0.0], "max": [0.9, 0.5, 0.6]});
+    let velocity = (0.1 * along).as_vec3();
+    let (worst, mean, slid) = slide_a_stiff_lump(wall, domain, start, velocity, glam::DVec3::Z, 1.0, along);
+    println!("ridge: normal force within {worst:.3e} of m g, mean {mean:+.2e}; slid {slid:.4} m");
+    assert!(worst < 0.25, "the normal force strayed {worst:.3e} from m g");
+    assert!(mean.abs() < 1e-3, "mean normal force off by {mean} of m g");
+    assert!(slid > 5e-3, "slid only {slid} m");
+}

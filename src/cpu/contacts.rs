@@ -21,8 +21,8 @@ use crate::grid::neighbours::NeighbourList;
 use crate::layout::*;
 use crate::physics::capillary::{bridge_share, capillary_force, rupture_distance, viscous_bridge_force};
 use crate::physics::wall_geometry::{
-    TriangleContact, closest_point_on_cylinder, closest_point_on_triangle, distance_from_plane,
-    distance_to_cylinder_solid, is_duplicate_contact, lies_on_triangle, offset_from_axis, offset_from_end,
+    TriangleContact, closest_point_on_cylinder, closest_point_on_triangle, distance_from_edge, distance_from_plane,
+    distance_to_cylinder_solid, edge_normal, is_duplicate_contact, lies_on_triangle, offset_from_axis, offset_from_end,
     same_point_tolerance, shared_wedge_point,
 };
 use crate::physics::{NormalContact, normal_force, rolling_torque, tangential_force};
@@ -235,8 +235,8 @@ fn wall_velocity(prim: &WallPrimitive, q: Vec3A) -> Vec3A {
 /// when it lies within `radius` (the sphere's, or the reach of a bridge): its offset from the
 /// centre, and the feature. The geometry is solved with the centre as origin, the points of the
 /// primitive moved there first ((q - x) - residual, exact for a point near x by Sterbenz's
-/// lemma): a vertex near the sphere is exact. A face, a plane, an edge's part along its face's normal and
-/// a cylinder's curved surface, rims and end discs are then met from its `surface` about the cell
+/// lemma): the feature is found there, and a vertex near the sphere is exact. A face, a plane, an
+/// edge, and a cylinder's curved surface, rims and end discs are then met from its `surface` about the cell
 /// (`CellSurface`), which resolves the distance wherever the vertices, point or axis lie: moved
 /// from a metre away, a vertex brings the rounding of that distance, about 1e-7 m, into the overlap,
 /// changing as x moves, and a cylinder's distance from its axis rounds to its radius's ulp.
@@ -256,10 +256,15 @@ fn touching_point(
             let distance = distance_from_plane(normal, surface, x, residual);
             match cp.feature {
                 FEATURE_FACE => (normal * -distance, FEATURE_FACE),
-                // An edge's point lies in the face's plane, but interpolated towards an end
-                // perhaps a metre away it carries that end's rounding: its part along the normal
-                // is the face's distance instead (a vertex, the near end itself, is exact).
-                FEATURE_EDGE => (cp.point - normal * (normal.dot(cp.point) + distance), FEATURE_EDGE),
+                // An edge's point, interpolated towards an end perhaps a metre away, would carry
+                // that end's rounding: it is the foot of the centre on the edge's line, stepped
+                // back along the normal by the face's distance and within the plane by the
+                // distance outside the line (a vertex, the near end itself, is exact).
+                FEATURE_EDGE => {
+                    let outwards = edge_normal(prim, cp.edge);
+                    let outside = distance_from_edge(outwards, cp.edge, surface, x, residual);
+                    (normal * -distance - outwards * outside, FEATURE_EDGE)
+                }
                 _ => (cp.point, cp.feature),
             }
         }

@@ -4,6 +4,7 @@
 
 use crate::layout::{
     CellSurface, FEATURE_DISC, FEATURE_EDGE, FEATURE_FACE, FEATURE_INNER_EDGE, FEATURE_INNER_FACE, FEATURE_VERTEX,
+    WallPrimitive,
 };
 use glam::Vec3A;
 
@@ -12,6 +13,8 @@ pub struct ClosestPoint {
     pub point: Vec3A,
     /// `FEATURE_FACE`, `FEATURE_EDGE` or `FEATURE_VERTEX`.
     pub feature: u32,
+    /// Which edge of a triangle holds an edge point: 0 ab, 1 bc, 2 ca (0 otherwise).
+    pub edge: u32,
 }
 
 /// Triangle abc relabelled, keeping its cycle, from the vertex opposite its longest edge: the
@@ -19,61 +22,64 @@ pub struct ClosestPoint {
 /// face point) rounds relative to the result even for a sliver, whose two long edges are nearly
 /// parallel. On half a 100 mm × 0.87 mm strip of a CAD cylinder (0.5° between its long edges),
 /// built on those edges, the face point of a point 5 mm above it came out up to 10 µm along the
-/// strip.
-fn from_largest_angle(a: Vec3A, b: Vec3A, c: Vec3A) -> (Vec3A, Vec3A, Vec3A) {
+/// strip. With the relabelled triangle's first edge, as an edge of abc (0 ab, 1 bc, 2 ca): its
+/// second edge, from its first vertex, is the one after that, and its third the one before.
+fn from_largest_angle(a: Vec3A, b: Vec3A, c: Vec3A) -> (Vec3A, Vec3A, Vec3A, u32) {
     let (ab2, bc2, ca2) = ((b - a).length_squared(), (c - b).length_squared(), (a - c).length_squared());
     if ab2 >= bc2 && ab2 >= ca2 {
-        (c, a, b)
+        (c, a, b, 2)
     } else if bc2 >= ca2 {
-        (a, b, c)
+        (a, b, c, 0)
     } else {
-        (b, c, a)
+        (b, c, a, 1)
     }
 }
 
 /// Closest point of triangle abc to p, by Voronoi regions (Ericson 5.1.5), with the feature
 /// (face interior, edge, vertex) that holds it; the vertices taken `from_largest_angle`.
 pub fn closest_point_on_triangle(p: Vec3A, a: Vec3A, b: Vec3A, c: Vec3A) -> ClosestPoint {
-    let (a, b, c) = from_largest_angle(a, b, c);
+    let (a, b, c, first_edge) = from_largest_angle(a, b, c);
+    let point = |point, feature| ClosestPoint { point, feature, edge: 0 };
+    let on_edge = |point, k: u32| ClosestPoint { point, feature: FEATURE_EDGE, edge: (first_edge + k) % 3 };
     let ab = b - a;
     let ac = c - a;
     let ap = p - a;
     let d1 = ab.dot(ap);
     let d2 = ac.dot(ap);
     if d1 <= 0.0 && d2 <= 0.0 {
-        return ClosestPoint { point: a, feature: FEATURE_VERTEX };
+        return point(a, FEATURE_VERTEX);
     }
     let bp = p - b;
     let d3 = ab.dot(bp);
     let d4 = ac.dot(bp);
     if d3 >= 0.0 && d4 <= d3 {
-        return ClosestPoint { point: b, feature: FEATURE_VERTEX };
+        return point(b, FEATURE_VERTEX);
     }
     let vc = d1 * d4 - d3 * d2;
     if vc <= 0.0 && d1 >= 0.0 && d3 <= 0.0 {
         let v = d1 / (d1 - d3);
-        return ClosestPoint { point: a + ab * v, feature: FEATURE_EDGE };
+        return on_edge(a + ab * v, 0);
     }
     let cp = p - c;
     let d5 = ab.dot(cp);
     let d6 = ac.dot(cp);
     if d6 >= 0.0 && d5 <= d6 {
-        return ClosestPoint { point: c, feature: FEATURE_VERTEX };
+        return point(c, FEATURE_VERTEX);
     }
     let vb = d5 * d2 - d1 * d6;
     if vb <= 0.0 && d2 >= 0.0 && d6 <= 0.0 {
         let w = d2 / (d2 - d6);
-        return ClosestPoint { point: a + ac * w, feature: FEATURE_EDGE };
+        return on_edge(a + ac * w, 2);
     }
     let va = d3 * d6 - d5 * d4;
     if va <= 0.0 && (d4 - d3) >= 0.0 && (d5 - d6) >= 0.0 {
         let w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
-        return ClosestPoint { point: b + (c - b) * w, feature: FEATURE_EDGE };
+        return on_edge(b + (c - b) * w, 1);
     }
     let denom = 1.0 / (va + vb + vc);
     let v = vb * denom;
     let w = vc * denom;
-    ClosestPoint { point: a + ab * v + ac * w, feature: FEATURE_FACE }
+    point(a + ab * v + ac * w, FEATURE_FACE)
 }
 
 /// Signed distance of a sphere's full centre (f32 `x` plus `residual`) from a face or plane along
@@ -82,6 +88,24 @@ pub fn closest_point_on_triangle(p: Vec3A, a: Vec3A, b: Vec3A, c: Vec3A) -> Clos
 /// cell's size, and the distance is resolved to the rounding of lengths of that size.
 pub fn distance_from_plane(normal: Vec3A, surface: &CellSurface, x: Vec3A, residual: Vec3A) -> f32 {
     normal.dot((x - Vec3A::from(surface.anchor)) + residual) - surface.offset
+}
+
+/// The unit normal, within the face's plane, out of a triangle across its `edge` (0 ab, 1 bc,
+/// 2 ca): (q1 − q0) × n normalised, from the f32 vertices and the stored normal, as the GPU
+/// computes it (its cell's `CellSurface::edge_offsets` are measured along the exact one, in f64).
+pub fn edge_normal(prim: &WallPrimitive, edge: u32) -> Vec3A {
+    let vertices = [prim.a, prim.b, prim.c].map(Vec3A::from);
+    let (from, to) = (vertices[edge as usize], vertices[(edge as usize + 1) % 3]);
+    let outwards = (to - from).cross(Vec3A::from(prim.normal));
+    outwards / outwards.length()
+}
+
+/// Signed distance of the full centre, within the face's plane, outside a triangle's `edge` line
+/// (along its `edge_normal` m): m·((x − anchor) + residual) − edge_offsets[edge], resolved as in
+/// `distance_from_plane`, where from the edge's ends moved to the centre it would carry the
+/// rounding of the far end's distance.
+pub fn distance_from_edge(edge_normal: Vec3A, edge: u32, surface: &CellSurface, x: Vec3A, residual: Vec3A) -> f32 {
+    edge_normal.dot((x - Vec3A::from(surface.anchor)) + residual) - surface.edge_offsets[edge as usize]
 }
 
 /// The direction of the full centre's offset ρ from a cylinder's axis (unit `axis`, `radius` R),
@@ -132,7 +156,7 @@ pub fn closest_point_on_cylinder(p: Vec3A, a: Vec3A, b: Vec3A, radius: f32, insi
     let in_span = (0.0..=1.0).contains(&t);
     let end = if t < 0.0 { a } else { b };
     if within && !inside {
-        return (!in_span).then_some(ClosestPoint { point: end + radial, feature: FEATURE_DISC });
+        return (!in_span).then_some(ClosestPoint { point: end + radial, feature: FEATURE_DISC, edge: 0 });
     }
     if distance == 0.0 {
         return None;
@@ -142,9 +166,9 @@ pub fn closest_point_on_cylinder(p: Vec3A, a: Vec3A, b: Vec3A, radius: f32, insi
         // Stepped from p by the gap R - |ρ|, not out from the axis by R, which would add the
         // rounding of R itself. The gap still rounds to R's ulp; the contact pass measures it
         // from the cylinder's surface about the cell instead (`offset_from_axis`).
-        return Some(ClosestPoint { point: p + radial * ((radius - distance) / distance), feature: face });
+        return Some(ClosestPoint { point: p + radial * ((radius - distance) / distance), feature: face, edge: 0 });
     }
-    Some(ClosestPoint { point: end + radial * (radius / distance), feature: edge })
+    Some(ClosestPoint { point: end + radial * (radius / distance), feature: edge, edge: 0 })
 }
 
 /// Distance under which two contact points count as one: relative to the particle radius, plus
@@ -189,7 +213,7 @@ impl TriangleContact {
 /// The unit normal of `triangle`, oriented as (b - a) × (c - a), from its best-conditioned edges.
 fn unit_normal(triangle: [Vec3A; 3]) -> Vec3A {
     let [a, b, c] = triangle;
-    let (a, b, c) = from_largest_angle(a, b, c);
+    let (a, b, c, _) = from_largest_angle(a, b, c);
     (b - a).cross(c - a).normalize()
 }
 
@@ -290,11 +314,29 @@ mod tests {
         let face = closest_point_on_triangle(Vec3A::new(0.2, 0.2, 1.0), a, b, c);
         assert!((face.point - Vec3A::new(0.2, 0.2, 0.0)).length() < 1e-7 && face.feature == FEATURE_FACE);
         let edge = closest_point_on_triangle(Vec3A::new(0.5, -1.0, 0.3), a, b, c);
-        assert_eq!(edge, ClosestPoint { point: Vec3A::new(0.5, 0.0, 0.0), feature: FEATURE_EDGE });
+        assert_eq!(edge, ClosestPoint { point: Vec3A::new(0.5, 0.0, 0.0), feature: FEATURE_EDGE, edge: 0 });
         let hyp = closest_point_on_triangle(Vec3A::new(1.0, 1.0, 0.0), a, b, c);
         assert!((hyp.point - Vec3A::new(0.5, 0.5, 0.0)).length() < 1e-7 && hyp.feature == FEATURE_EDGE);
         let vertex = closest_point_on_triangle(Vec3A::new(-1.0, -1.0, 2.0), a, b, c);
-        assert_eq!(vertex, ClosestPoint { point: a, feature: FEATURE_VERTEX });
+        assert_eq!(vertex, ClosestPoint { point: a, feature: FEATURE_VERTEX, edge: 0 });
+    }
+
+    /// Beside each edge of a scalene triangle, in each of its three labellings (so that each
+    /// relabelling of `from_largest_angle` is taken), the edge point names its edge in the
+    /// caller's labels: 0 for the first vertex to the second, 1 the second to the third, 2 back.
+    #[test]
+    fn edge_points_name_their_edge() {
+        let corners = [Vec3A::ZERO, Vec3A::new(2.0, 0.0, 0.0), Vec3A::new(0.3, 1.0, 0.0)];
+        let centroid = (corners[0] + corners[1] + corners[2]) / 3.0;
+        for turn in 0..3 {
+            let v = [0, 1, 2].map(|k| corners[(k + turn) % 3]);
+            for k in 0..3 {
+                let middle = (v[k] + v[(k + 1) % 3]) * 0.5;
+                let beside = middle + (middle - centroid) + Vec3A::Z * 0.3;
+                let cp = closest_point_on_triangle(beside, v[0], v[1], v[2]);
+                assert_eq!((cp.feature, cp.edge), (FEATURE_EDGE, k as u32), "edge {k} of labelling {turn}");
+            }
+        }
     }
 
     /// Both halves of a 100 mm × 0.87 mm strip of a CAD cylinder (1° of a 50 mm radius), a point

@@ -498,7 +498,16 @@ fn cell_surface(prim: &WallPrimitive, anchor: Vec3) -> CellSurface {
             ..Default::default()
         };
     }
-    CellSurface { anchor: anchor.into(), offset: n.dot(a - o) as f32, ..Default::default() }
+    // Along the exact edge normals: the contact pass's f32 ones (`edge_normal`) differ by their
+    // rounding, which about the anchor turns lengths of the cell's size only, where about the
+    // edge's first vertex it would turn the line by that rounding over the edge's length.
+    let edge_offsets = if prim.kind == PRIMITIVE_TRIANGLE {
+        let q = [prim.a, prim.b, prim.c].map(|q| Vec3::from(q).as_dvec3());
+        [0, 1, 2].map(|k| (q[(k + 1) % 3] - q[k]).cross(n).normalize().dot(q[k] - o) as f32)
+    } else {
+        [0.0; 3]
+    };
+    CellSurface { anchor: anchor.into(), offset: n.dot(a - o) as f32, edge_offsets, ..Default::default() }
 }
 
 /// Distance from a point to a primitive's surface: the triangle; the whole plane, both sides; a
@@ -634,8 +643,10 @@ mod tests {
     /// (4.1e-9 m, at 2,715 points) against 2.6e-7 m.
     #[test]
     fn cell_surfaces_give_distances_to_the_rounding_of_the_cell_size() {
+        use crate::layout::FEATURE_EDGE;
         use crate::physics::wall_geometry::{
-            closest_point_on_cylinder, distance_from_plane, offset_from_axis, offset_from_end,
+            closest_point_on_cylinder, distance_from_edge, distance_from_plane, edge_normal, offset_from_axis,
+            offset_from_end,
         };
         let grid = GridSpec::covering(Vec3::ZERO, Vec3::splat(1.2), 0.04);
         let prim = |kind, a: [f32; 3], b: [f32; 3], c: [f32; 3]| {
@@ -652,8 +663,8 @@ mod tests {
         let ulp = |d: f32| (d.next_up() - d) as f64;
         let bound = 4.0 * ulp(grid.cell_size);
         let mut rng = Rng::new(11);
-        // Triangle, plane, drum, the drum's ends.
-        let (mut worst, mut worst_before, mut tested) = ([0.0f64; 4], [0.0f64; 4], [0usize; 4]);
+        // Triangle, plane, drum, the drum's ends, the triangle's edges.
+        let (mut worst, mut worst_before, mut tested) = ([0.0f64; 5], [0.0f64; 5], [0usize; 5]);
         for cell in 0..grid.num_cells() as u32 {
             let range = cells.offsets[cell as usize] as usize..cells.offsets[cell as usize + 1] as usize;
             for (&k, surface) in cells.items[range.clone()].iter().zip(&surfaces[range]) {
@@ -679,12 +690,26 @@ mod tests {
                         tested[kind] += 1;
                     };
                     record(k as usize, exact, got, before);
+                    // Beside an edge, the distance from its line (an edge contact's length).
+                    let moved = |q: [f32; 3]| Vec3A::from(q) - Vec3A::from(x);
+                    let on_triangle = closest_point_on_triangle(Vec3A::ZERO, moved(p.a), moved(p.b), moved(p.c));
+                    if p.kind == PRIMITIVE_TRIANGLE && on_triangle.feature == FEATURE_EDGE {
+                        let k = on_triangle.edge as usize;
+                        let vertices = [p.a, p.b, p.c].map(|q| Vec3::from(q).as_dvec3());
+                        let (q0, along) = (vertices[k], (vertices[(k + 1) % 3] - vertices[k]).normalize());
+                        let from_q0 = x.as_dvec3() - q0;
+                        let exact = (from_q0 - along * from_q0.dot(along)).length();
+                        let outwards = edge_normal(p, on_triangle.edge);
+                        let outside = distance_from_edge(outwards, on_triangle.edge, surface, x.into(), Vec3A::ZERO);
+                        let to_line =
+                            n32 * -distance_from_plane(n32, surface, x.into(), Vec3A::ZERO) - outwards * outside;
+                        record(4, exact, to_line.length(), on_triangle.point.length());
+                    }
                     // Beyond an end, within a cell size of its plane: the rim's and disc's part.
                     let beyond = [a, Vec3::from(p.b)].map(|end| normal.dot(x.as_dvec3() - end.as_dvec3()));
                     let beyond = if beyond[0] < 0.0 { beyond[0] } else { beyond[1].max(0.0) };
                     if p.kind == PRIMITIVE_CYLINDER && beyond != 0.0 && beyond.abs() < grid.cell_size as f64 {
                         let got = offset_from_end(n32, surface, x.into(), Vec3A::ZERO);
-                        let moved = |q: [f32; 3]| Vec3A::from(q) - Vec3A::from(x);
                         // The rim's point lies on the end's plane: minus its axial part is x's distance.
                         if let Some(rim) = closest_point_on_cylinder(Vec3A::ZERO, moved(p.a), moved(p.b), p.c[0], true)
                         {
@@ -695,11 +720,23 @@ mod tests {
             }
         }
         println!(
-            "triangle, plane, drum, drum's ends: largest error {:.2e}, {:.2e}, {:.2e}, {:.2e} m (bound {bound:.2e}); \
-             from the moved points {:.2e}, {:.2e}, {:.2e}, {:.2e} m; {tested:?} points",
-            worst[0], worst[1], worst[2], worst[3], worst_before[0], worst_before[1], worst_before[2], worst_before[3]
+            "triangle, plane, drum, drum's ends, triangle's edges: largest error {:.2e}, {:.2e}, {:.2e}, {:.2e}, {:.2e} m \
+             (bound {bound:.2e}); from the moved points {:.2e}, {:.2e}, {:.2e}, {:.2e}, {:.2e} m; {tested:?} points",
+            worst[0],
+            worst[1],
+            worst[2],
+            worst[3],
+            worst[4],
+            worst_before[0],
+            worst_before[1],
+            worst_before[2],
+            worst_before[3],
+            worst_before[4]
         );
-        assert!(tested[..3].iter().all(|&n| n > 10_000) && tested[3] > 1_000, "too few points: {tested:?}");
+        assert!(
+            tested[..3].iter().all(|&n| n > 10_000) && tested[3..].iter().all(|&n| n > 1_000),
+            "too few points: {tested:?}"
+        );
         assert!(worst.iter().all(|&e| e <= bound), "errors {worst:?} beyond {bound:e} m");
     }
 }
