@@ -142,7 +142,8 @@ struct Touch {
 
 // The closest point of a primitive to the full centre (x plus residual) when it lies within `radius`
 // (the sphere, or a bridge's reach): its offset from the centre, solved with the centre as origin;
-// a face, plane or curved surface from its surface about the cell (the CPU's touching_point).
+// a face, plane, edge, curved surface, rim or end disc from its surface about the cell (the CPU's
+// touching_point).
 fn touching_point(prim: WallPrimitive, surface: CellSurface, x: vec3<f32>, residual: vec3<f32>, radius: f32) -> Touch {
     let a = (prim.a - x) - residual;
     let b = (prim.b - x) - residual;
@@ -153,13 +154,12 @@ fn touching_point(prim: WallPrimitive, surface: CellSurface, x: vec3<f32>, resid
         let cp = closest_point_on_triangle(origin, a, b, (prim.c - x) - residual);
         offset = cp.point;
         feature = cp.feature;
-        let distance = distance_from_plane(prim.normal, surface, x, residual);
         if feature == FEATURE_FACE {
-            offset = prim.normal * -distance;
+            offset = prim.normal * -distance_from_plane(prim.normal, surface, x, residual);
         } else if feature == FEATURE_EDGE {
             let outwards = edge_normal(prim, cp.edge);
             let outside = distance_from_edge(outwards, cp.edge, surface, x, residual);
-            offset = prim.normal * -distance - outwards * outside;
+            offset = prim.normal * -distance_from_plane(prim.normal, surface, x, residual) - outwards * outside;
         }
     } else if prim.kind == PRIMITIVE_PLANE {
         let distance = distance_from_plane(prim.normal, surface, x, residual);

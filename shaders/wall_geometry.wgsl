@@ -104,9 +104,9 @@ fn edge_normal(prim: WallPrimitive, edge: u32) -> vec3<f32> {
 
 // Signed distance of the full centre, within the face's plane, outside a triangle's edge line, from
 // the edge's line about the sphere's cell (the CPU's physics::wall_geometry::distance_from_edge).
-fn distance_from_edge(edge_normal: vec3<f32>, edge: u32, surface: CellSurface, x: vec3<f32>, residual: vec3<f32>) -> f32 {
+fn distance_from_edge(outwards: vec3<f32>, edge: u32, surface: CellSurface, x: vec3<f32>, residual: vec3<f32>) -> f32 {
     var offsets = surface.edge_offsets;
-    return dot(edge_normal, (x - surface.anchor) + residual) - offsets[edge];
+    return dot(outwards, (x - surface.anchor) + residual) - offsets[edge];
 }
 
 struct AxisOffset {

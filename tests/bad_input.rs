@@ -301,11 +301,12 @@ fn gpu_refuses_buffers_beyond_its_bindings() {
     assert!(why.starts_with(&needed), "{why}");
     // With room for one particle the per-particle rows are small: the cell offsets are (cells + 2)
     // × 4 bytes, the walls binned to the same cells one offset a cell and one entry a primitive
-    // in a cell with its surface about the cell (4 + 48 bytes), the impact log its events. At one
+    // in a cell with its surface about the cell (4 bytes and a `CellSurface`), the impact log its events. At one
     // byte below the largest, that one is refused.
     let offsets = (world.grid.num_cells() as u64 + 2) * 4;
     let cells = &world.walls.wall_cells;
-    let walls_binned = cells.offsets.len() as u64 * 4 + cells.items.len() as u64 * (4 + 48);
+    let walls_binned = cells.offsets.len() as u64 * 4
+        + cells.items.len() as u64 * (4 + size_of::<granflow::layout::CellSurface>() as u64);
     let one = largest_buffers(&world, 1);
     assert_eq!(one[2], ("the binning grid's cell offsets", offsets));
     assert_eq!(one[3], ("the walls binned to cells", walls_binned));

@@ -12,7 +12,9 @@
 //! sphere striking the wall obliquely enough to slide throughout changes its tangential velocity by
 //! −μ (1 + e) v_n and R times its spin by 2.5 μ (1 + e) v_n (Chung & Ooi 2011, test 4), with the
 //! mean friction and restitution, or the entry's, within 2 %. A sphere rocking on the wall, its
-//! contact stuck, swings at the pair's mixed tangential stiffness (period within 10⁻³).
+//! contact stuck, swings at the pair's mixed tangential stiffness (period within 10⁻³). Two moist
+//! spheres of unlike materials settle where the bridge mixed from both materials' moisture holds
+//! them against the mixed spring (overlap within 1 %).
 
 mod support;
 

@@ -215,19 +215,18 @@ fn slide_a_stiff_lump(
 
 /// The lump slides down a plate tilted by 30°, 2 m square (`slide_a_stiff_lump`): as two triangles;
 /// as the same two turned by 45°, so that it slides down the diagonal they share (an edge
-/// contact of both, the closest points interpolated between vertices a metre away); and as an
-/// infinite plane through the plate's corner, 1.4 m away. It rests 3.1×10⁻⁸ m deep
-/// (m g cos α / k_n). Faces, and an edge's part along the face's normal, are met from their
-/// surface about the lump's grid cell (`CellSurface`), so the overlap is resolved as lengths of
-/// the cell's size are (cells of 3.125 cm: lengths below that resolve to 1.9–3.7×10⁻⁹ m, 6–12 %
-/// of the overlap, and the distance takes a few such roundings): over 18,000 steps the normal
-/// force stays within 25 % of m g cos α (measured 8.8 %, 11.7 % and 10.6 %) and averages it
-/// within 10⁻³ (measured 1.5×10⁻⁵ at most). Before, the face was solved from the vertices moved
-/// to the centre, and the plane from its point moved there, each bringing the rounding of its
-/// distance (about 10⁻⁷ m, three times the overlap), changing as the lump moved: the force
-/// strayed up to 2.0 and 2.6 times m g cos α from it (this test on the code before the cell
-/// surfaces), and down the shared edge, met from the moved vertices until the twenty-third
-/// sitting, up to 1.86 times.
+/// contact of both); and as an infinite plane through the plate's corner, 1.4 m away. It rests
+/// 3.1×10⁻⁸ m deep (m g cos α / k_n). Faces and edges are met from their surface about the
+/// lump's grid cell (`CellSurface`), so the overlap is resolved as lengths of the cell's size
+/// are (cells of 3.125 cm: lengths below that resolve to 1.9–3.7×10⁻⁹ m, 6–12 % of the overlap,
+/// and the distance takes a few such roundings): over 18,000 steps the normal force stays within
+/// 25 % of m g cos α (measured 8.4 %, 8.6 % and 10.6 %) and averages it within 10⁻³ (measured
+/// 1.5×10⁻⁵ at most). Before, the face was solved from the vertices moved to the centre, and the
+/// plane from its point moved there, each bringing the rounding of its distance (about 10⁻⁷ m,
+/// three times the overlap), changing as the lump moved: the force strayed up to 2.0 and 2.6
+/// times m g cos α from it (this test on the code before the cell surfaces), and down the shared
+/// edge, its points interpolated between the moved vertices a metre away, up to 1.86 times
+/// (`29cff19`).
 #[test]
 fn a_stiff_sphere_sliding_on_a_plate_metres_wide_keeps_its_overlap() {
     let alpha = 30f64.to_radians();
@@ -315,15 +314,17 @@ fn a_stiff_sphere_sliding_in_a_drum_of_half_a_metre_keeps_its_overlap() {
     assert!(slid > 5e-3, "slid only {slid} m");
 }
 
-/// The lump slides at 0.1 m/s along the ridge of a roof: two triangles 1.7 m long and 1 m wide,
-/// falling away at 30° on either side of the edge they share (level, at 30° to y), an edge
-/// contact of both whose point lies 30° off their faces' normals, so the part within the face's
-/// plane counts. That part is taken from the edge's line as held about the cell
-/// (`CellSurface::edge_offsets`), so over 18,000 steps the normal force stays within 25 % of m g
-/// (measured 5.7 %) and averages it within 10⁻³ (measured −5.2×10⁻⁶); the GPU ends the 2,000
-/// settling steps in the CPU's state. Before, that part was solved from the vertices moved to
-/// the centre, bringing the rounding of their distance (the far vertices a metre away), and the
-/// force strayed up to 0.55 m g (this test on `b40ade1`).
+/// The lump slides at 0.1 m/s along the ridge of a roof: two triangles 1.7 m long, falling away
+/// at 30° on either side of the edge they share (level, at 30° to y), an edge contact of both
+/// whose point lies 30° off their faces' normals, so the part within the face's plane counts.
+/// Two roofs: eaves 1 m from the ridge, so that the ridge is each triangle's longest edge, and
+/// 2 m, so that it is one of the two edges at the largest angle (between them the three labellings
+/// of an edge in `closest_point_on_triangle`, on the GPU too). That part is taken from the edge's line as held
+/// about the cell (`CellSurface::edge_offsets`), so over 18,000 steps the normal force stays
+/// within 25 % of m g (measured 5.7 % and 5.4 %) and averages it within 10⁻³ (measured 5.2×10⁻⁶
+/// at most); the GPU ends the 2,000 settling steps in the CPU's state. With that part solved from
+/// the vertices moved to the centre, bringing the rounding of their distance (the far vertices a
+/// metre away), the force strayed up to 0.55 m g on the first roof (this test on `b40ade1`).
 #[test]
 fn a_stiff_sphere_sliding_along_the_ridge_of_wide_triangles_keeps_its_overlap() {
     // The ridge runs level at 30° to y through the start, the faces fall away from it.
@@ -332,16 +333,21 @@ fn a_stiff_sphere_sliding_along_the_ridge_of_wide_triangles_keeps_its_overlap() 
     let across = along.cross(glam::DVec3::Z);
     let fall = 30f64.to_radians();
     let (a, b) = (start - 0.9 * along, start + 0.8 * along);
-    let eave = |side: f64| start + 0.1 * along + side * fall.cos() * across - fall.sin() * glam::DVec3::Z;
-    // Each triangle faces up.
-    let facing_up = |[a, b, c]: [glam::DVec3; 3]| if (b - a).cross(c - a).z > 0.0 { [a, b, c] } else { [a, c, b] };
-    let roof = [[a, b, eave(1.0)], [a, b, eave(-1.0)]].map(|t| facing_up(t).map(|v| v.to_array()));
-    let wall = json!([{"name": "roof", "material": "w", "shape": {"type": "stl", "file": mesh_stl("roof", &roof)}}]);
-    let domain = json!({"min": [0.0, 0.0, 0.0], "max": [0.9, 0.5, 0.6]});
-    let velocity = (0.1 * along).as_vec3();
-    let (worst, mean, slid) = slide_a_stiff_lump(wall, domain, start, velocity, glam::DVec3::Z, 1.0, along);
-    println!("ridge: normal force within {worst:.3e} of m g, mean {mean:+.2e}; slid {slid:.4} m");
-    assert!(worst < 0.25, "the normal force strayed {worst:.3e} from m g");
-    assert!(mean.abs() < 1e-3, "mean normal force off by {mean} of m g");
-    assert!(slid > 5e-3, "slid only {slid} m");
+    for width in [1.0, 2.0] {
+        let eave = |side: f64| start + 0.1 * along + width * (side * fall.cos() * across - fall.sin() * glam::DVec3::Z);
+        // Each triangle faces up.
+        let facing_up = |[a, b, c]: [glam::DVec3; 3]| if (b - a).cross(c - a).z > 0.0 { [a, b, c] } else { [a, c, b] };
+        let roof = [[a, b, eave(1.0)], [a, b, eave(-1.0)]].map(|t| facing_up(t).map(|v| v.to_array()));
+        let wall =
+            json!([{"name": "roof", "material": "w", "shape": {"type": "stl", "file": mesh_stl("roof", &roof)}}]);
+        let domain = json!({"min": [0.0, 0.0, 0.0], "max": [0.9, 0.5, 0.6]});
+        let velocity = (0.1 * along).as_vec3();
+        let (worst, mean, slid) = slide_a_stiff_lump(wall, domain, start, velocity, glam::DVec3::Z, 1.0, along);
+        println!(
+            "ridge, eaves {width} m away: normal force within {worst:.3e} of m g, mean {mean:+.2e}; slid {slid:.4} m"
+        );
+        assert!(worst < 0.25, "eaves {width} m: the normal force strayed {worst:.3e} from m g");
+        assert!(mean.abs() < 1e-3, "eaves {width} m: mean normal force off by {mean} of m g");
+        assert!(slid > 5e-3, "eaves {width} m: slid only {slid} m");
+    }
 }

@@ -253,9 +253,9 @@ fn touching_point(
         PRIMITIVE_TRIANGLE => {
             let cp =
                 closest_point_on_triangle(Vec3A::ZERO, from_centre(prim.a), from_centre(prim.b), from_centre(prim.c));
-            let distance = distance_from_plane(normal, surface, x, residual);
+            let distance = || distance_from_plane(normal, surface, x, residual);
             match cp.feature {
-                FEATURE_FACE => (normal * -distance, FEATURE_FACE),
+                FEATURE_FACE => (normal * -distance(), FEATURE_FACE),
                 // An edge's point, interpolated towards an end perhaps a metre away, would carry
                 // that end's rounding: it is the foot of the centre on the edge's line, stepped
                 // back along the normal by the face's distance and within the plane by the
@@ -263,7 +263,7 @@ fn touching_point(
                 FEATURE_EDGE => {
                     let outwards = edge_normal(prim, cp.edge);
                     let outside = distance_from_edge(outwards, cp.edge, surface, x, residual);
-                    (normal * -distance - outwards * outside, FEATURE_EDGE)
+                    (normal * -distance() - outwards * outside, FEATURE_EDGE)
                 }
                 _ => (cp.point, cp.feature),
             }

@@ -101,11 +101,11 @@ pub fn edge_normal(prim: &WallPrimitive, edge: u32) -> Vec3A {
 }
 
 /// Signed distance of the full centre, within the face's plane, outside a triangle's `edge` line
-/// (along its `edge_normal` m): m·((x − anchor) + residual) − edge_offsets[edge], resolved as in
-/// `distance_from_plane`, where from the edge's ends moved to the centre it would carry the
+/// (along its `edge_normal` m, `outwards`): m·((x − anchor) + residual) − edge_offsets[edge],
+/// resolved as in `distance_from_plane`, where from the edge's ends moved to the centre it would carry the
 /// rounding of the far end's distance.
-pub fn distance_from_edge(edge_normal: Vec3A, edge: u32, surface: &CellSurface, x: Vec3A, residual: Vec3A) -> f32 {
-    edge_normal.dot((x - Vec3A::from(surface.anchor)) + residual) - surface.edge_offsets[edge as usize]
+pub fn distance_from_edge(outwards: Vec3A, edge: u32, surface: &CellSurface, x: Vec3A, residual: Vec3A) -> f32 {
+    outwards.dot((x - Vec3A::from(surface.anchor)) + residual) - surface.edge_offsets[edge as usize]
 }
 
 /// The direction of the full centre's offset ρ from a cylinder's axis (unit `axis`, `radius` R),
@@ -161,14 +161,14 @@ pub fn closest_point_on_cylinder(p: Vec3A, a: Vec3A, b: Vec3A, radius: f32, insi
     if distance == 0.0 {
         return None;
     }
-    let (face, edge) = if within { (FEATURE_INNER_FACE, FEATURE_INNER_EDGE) } else { (FEATURE_FACE, FEATURE_EDGE) };
+    let (surface, rim) = if within { (FEATURE_INNER_FACE, FEATURE_INNER_EDGE) } else { (FEATURE_FACE, FEATURE_EDGE) };
     if in_span {
         // Stepped from p by the gap R - |ρ|, not out from the axis by R, which would add the
         // rounding of R itself. The gap still rounds to R's ulp; the contact pass measures it
         // from the cylinder's surface about the cell instead (`offset_from_axis`).
-        return Some(ClosestPoint { point: p + radial * ((radius - distance) / distance), feature: face, edge: 0 });
+        return Some(ClosestPoint { point: p + radial * ((radius - distance) / distance), feature: surface, edge: 0 });
     }
-    Some(ClosestPoint { point: end + radial * (radius / distance), feature: edge, edge: 0 })
+    Some(ClosestPoint { point: end + radial * (radius / distance), feature: rim, edge: 0 })
 }
 
 /// Distance under which two contact points count as one: relative to the particle radius, plus

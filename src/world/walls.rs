@@ -630,8 +630,9 @@ mod tests {
 
     /// The surface each cell holds of a triangle a metre wide, of a tilted plane through a point
     /// a metre away and of a drum of R = 0.5 m on a tilted axis gives the distance of points in
-    /// the cell (up to half a cell from its centre along each axis), computed in f32 as the contact pass does (`distance_from_plane`,
-    /// `offset_from_axis`), within four units in the last place of the cell size (1.5e-8 m here)
+    /// the cell (up to half a cell from its centre along each axis), computed in f32 as the
+    /// contact pass does (`distance_from_plane`, `offset_from_axis`, `distance_from_edge`,
+    /// `offset_from_end`), within four units in the last place of the cell size (1.5e-8 m here)
     /// of the exact distance from the plane through the f32 points or from the cylinder about the
     /// f32 axis (f64): the point's offset from the anchor is exact, and the products, sums, the
     /// offset's rounding and the subtraction each round by at most half a unit of lengths of the
@@ -640,7 +641,9 @@ mod tests {
     /// size of the drum's ends, the distance along the axis from the nearer end's plane
     /// (`offset_from_end`, an end disc's or a rim's part along the axis) likewise, against the
     /// axial part of the rim's point solved from the moved axis before: measured 1.1 units
-    /// (4.1e-9 m, at 2,715 points) against 2.6e-7 m.
+    /// (4.1e-9 m, at 2,715 points) against 2.6e-7 m. Where the triangle's closest point is an
+    /// edge, the distance from the edge's line (the face's distance and `distance_from_edge`):
+    /// 2.6 units (9.5e-9 m, at 2,080 points) against 7.5e-8 m from the moved vertices.
     #[test]
     fn cell_surfaces_give_distances_to_the_rounding_of_the_cell_size() {
         use crate::layout::FEATURE_EDGE;
@@ -692,8 +695,10 @@ mod tests {
                     record(k as usize, exact, got, before);
                     // Beside an edge, the distance from its line (an edge contact's length).
                     let moved = |q: [f32; 3]| Vec3A::from(q) - Vec3A::from(x);
-                    let on_triangle = closest_point_on_triangle(Vec3A::ZERO, moved(p.a), moved(p.b), moved(p.c));
-                    if p.kind == PRIMITIVE_TRIANGLE && on_triangle.feature == FEATURE_EDGE {
+                    let on_triangle = (p.kind == PRIMITIVE_TRIANGLE)
+                        .then(|| closest_point_on_triangle(Vec3A::ZERO, moved(p.a), moved(p.b), moved(p.c)))
+                        .filter(|q| q.feature == FEATURE_EDGE);
+                    if let Some(on_triangle) = on_triangle {
                         let k = on_triangle.edge as usize;
                         let vertices = [p.a, p.b, p.c].map(|q| Vec3::from(q).as_dvec3());
                         let (q0, along) = (vertices[k], (vertices[(k + 1) % 3] - vertices[k]).normalize());
