@@ -173,20 +173,23 @@ fn free_fall_gains_every_kick_at_a_short_time_step() {
 }
 
 /// A 15 mm lump of the quick-start chute's stiffness (linear k_n = 10⁷ N/m) sliding frictionless
-/// over a wall: started pressed on it at its static overlap, settled for 2,000 steps, in which the
-/// GPU must end in the CPU's state, then slid on by the CPU for 18,000 steps. Returns the largest
-/// deviation of the normal force (along `normal`, from the wall) from `pressing`, its mean deviation
-/// and how far the lump moved along `along`.
+/// over a wall, touching it at `start` where its surface faces along `normal`: started pressed on
+/// it at its static overlap under its weight's share along the normal (gravity −z), settled for
+/// 2,000 steps, in which the GPU must end in the CPU's state, then slid on by the CPU for 18,000
+/// steps. Over those the normal force must stay within 25 % of that share and average it within
+/// 10⁻³, and the lump must slide more than 5 mm along `along`; the figures are printed under
+/// `label`.
 fn slide_a_stiff_lump(
+    label: &str,
     wall: Value,
     domain: Value,
     start: glam::DVec3,
-    velocity: Vec3,
     normal: glam::DVec3,
-    pressing_fraction: f64,
+    velocity: Vec3,
     along: glam::DVec3,
-) -> (f64, f64, f64) {
+) {
     let (r, stiffness) = (0.015f32, 1e7);
+    let pressing_fraction = normal.z;
     let mut case = base_case(linear_material(stiffness, 0.5, 0.0, 0.0), [0.0, 0.0, -9.81], wall, 0.02);
     case["domain"] = domain;
     case["particle_sets"][0]["size"]["diameter"] = json!(2.0 * r);
@@ -210,7 +213,11 @@ fn slide_a_stiff_lump(
         worst = worst.max((force - 1.0).abs());
         mean += force / 18_000.0;
     });
-    (worst, mean - 1.0, (centre(cpu.state(), 0) - centre_at).dot(along))
+    let (mean, slid) = (mean - 1.0, (centre(cpu.state(), 0) - centre_at).dot(along));
+    println!("{label}: normal force within {worst:.3e} of its weight's share, mean {mean:+.2e}; slid {slid:.4} m");
+    assert!(worst < 0.25, "{label}: the normal force strayed {worst:.3e} from the weight's share");
+    assert!(mean.abs() < 1e-3, "{label}: mean normal force off by {mean} of the weight's share");
+    assert!(slid > 5e-3, "{label}: slid only {slid} m");
 }
 
 /// The lump slides down a plate tilted by 30°, 2 m square (`slide_a_stiff_lump`): as two triangles;
@@ -255,13 +262,7 @@ fn a_stiff_sphere_sliding_on_a_plate_metres_wide_keeps_its_overlap() {
     ];
     let domain = json!({"min": [0.0, 0.0, 0.0], "max": [0.9, 0.5, 0.6]});
     for (label, wall) in walls {
-        let (worst, mean, moved) =
-            slide_a_stiff_lump(wall, domain.clone(), start, Vec3::ZERO, normal, alpha.cos(), along);
-        let slid = -moved;
-        println!("{label}: normal force within {worst:.3e} of m g cos α, mean {mean:+.2e}; slid {slid:.4} m");
-        assert!(worst < 0.25, "{label}: the normal force strayed {worst:.3e} from m g cos α");
-        assert!(mean.abs() < 1e-3, "{label}: mean normal force off by {mean} of m g cos α");
-        assert!(slid > 5e-3, "{label}: slid only {slid} m");
+        slide_a_stiff_lump(label, wall, domain.clone(), start, normal, Vec3::ZERO, -along);
     }
 }
 
@@ -283,14 +284,9 @@ fn a_stiff_sphere_sliding_on_the_end_disc_of_a_wide_roll_keeps_its_overlap() {
     let roll = json!([{"name": "roll", "material": "w", "shape": {"type": "cylinder",
         "axis_start": (end - 0.4 * axis).to_array(), "axis_end": end.to_array(), "radius": 0.5, "contact": "outside"}}]);
     let domain = json!({"min": [0.0, 0.0, 0.0], "max": [0.9, 0.5, 0.6]});
-    // Up the disc's slope, across the axis.
-    let up = glam::DVec3::new(-tilt.cos(), 0.0, tilt.sin());
-    let (worst, mean, moved) = slide_a_stiff_lump(roll, domain, start, Vec3::ZERO, axis, tilt.cos(), up);
-    let slid = -moved;
-    println!("end disc: normal force within {worst:.3e} of m g cos α, mean {mean:+.2e}; slid {slid:.4} m");
-    assert!(worst < 0.25, "the normal force strayed {worst:.3e} from m g cos α");
-    assert!(mean.abs() < 1e-3, "mean normal force off by {mean} of m g cos α");
-    assert!(slid > 5e-3, "slid only {slid} m");
+    // Down the disc's slope, across the axis.
+    let down = glam::DVec3::new(tilt.cos(), 0.0, -tilt.sin());
+    slide_a_stiff_lump("end disc", roll, domain, start, axis, Vec3::ZERO, down);
 }
 
 /// The lump slides at 0.1 m/s along the bottom of a drum of R = 0.5 m (axis along y), where it
@@ -307,11 +303,7 @@ fn a_stiff_sphere_sliding_in_a_drum_of_half_a_metre_keeps_its_overlap() {
         "axis_end": [0.5, 1.0, 0.6], "radius": 0.5, "contact": "inside"}}]);
     let domain = json!({"min": [0.4, 0.0, 0.05], "max": [0.6, 0.3, 0.6]});
     let (start, velocity) = (glam::DVec3::new(0.5, 0.05, 0.1), Vec3::new(0.0, 0.1, 0.0));
-    let (worst, mean, slid) = slide_a_stiff_lump(drum, domain, start, velocity, glam::DVec3::Z, 1.0, glam::DVec3::Y);
-    println!("drum: normal force within {worst:.3e} of m g, mean {mean:+.2e}; slid {slid:.4} m");
-    assert!(worst < 0.25, "the normal force strayed {worst:.3e} from m g");
-    assert!(mean.abs() < 1e-3, "mean normal force off by {mean} of m g");
-    assert!(slid > 5e-3, "slid only {slid} m");
+    slide_a_stiff_lump("drum", drum, domain, start, glam::DVec3::Z, velocity, glam::DVec3::Y);
 }
 
 /// The lump slides at 0.1 m/s along the ridge of a roof: two triangles 1.7 m long, falling away
@@ -342,12 +334,7 @@ fn a_stiff_sphere_sliding_along_the_ridge_of_wide_triangles_keeps_its_overlap() 
             json!([{"name": "roof", "material": "w", "shape": {"type": "stl", "file": mesh_stl("roof", &roof)}}]);
         let domain = json!({"min": [0.0, 0.0, 0.0], "max": [0.9, 0.5, 0.6]});
         let velocity = (0.1 * along).as_vec3();
-        let (worst, mean, slid) = slide_a_stiff_lump(wall, domain, start, velocity, glam::DVec3::Z, 1.0, along);
-        println!(
-            "ridge, eaves {width} m away: normal force within {worst:.3e} of m g, mean {mean:+.2e}; slid {slid:.4} m"
-        );
-        assert!(worst < 0.25, "eaves {width} m: the normal force strayed {worst:.3e} from m g");
-        assert!(mean.abs() < 1e-3, "eaves {width} m: mean normal force off by {mean} of m g");
-        assert!(slid > 5e-3, "eaves {width} m: slid only {slid} m");
+        let label = format!("ridge, eaves {width} m away");
+        slide_a_stiff_lump(&label, wall, domain, start, glam::DVec3::Z, velocity, along);
     }
 }
