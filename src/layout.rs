@@ -8,6 +8,10 @@ use bytemuck::{Pod, Zeroable};
 /// Marks an unused contact slot (`ContactSlot::partner`, `WallContactSlot::primitive`).
 pub const EMPTY_SLOT: u32 = u32::MAX;
 
+/// Wall contacts one particle weighs before de-duplication, the nearest ones: the length of the
+/// contact passes' fixed arrays (contacts.wgsl, `cpu::contacts`), which bounds `SimParams::wall_slots`.
+pub const MAX_WALL_CANDIDATES: u32 = 16;
+
 /// Normal contact law selector (`ContactParams::model`).
 pub const MODEL_LINEAR: u32 = 0;
 pub const MODEL_HERTZ: u32 = 1;

@@ -157,12 +157,12 @@ fn wgsl_constants_match() {
 /// The contact pass's array sizes, which the loop-budget check counts passes with.
 #[test]
 fn contact_pass_constants_match_the_loop_budget() {
-    use granflow::gpu::loop_budget::{LISTED_NEIGHBOURS, WALL_CANDIDATES};
+    use granflow::gpu::loop_budget::LISTED_NEIGHBOURS;
     let source = granflow::gpu::context::with_common(&granflow::gpu::shaders::contacts());
     let m = naga::front::wgsl::parse_str(&source).expect("contacts.wgsl parses");
     let value = |name: &str| u32_constant(&m, name) as u64;
     assert_eq!(value("LISTED_NEIGHBOURS"), LISTED_NEIGHBOURS);
-    assert_eq!(value("MAX_WALL_CANDIDATES"), WALL_CANDIDATES);
+    assert_eq!(value("MAX_WALL_CANDIDATES"), MAX_WALL_CANDIDATES as u64);
 }
 
 #[test]

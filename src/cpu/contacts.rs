@@ -334,8 +334,8 @@ impl WallCandidate {
     }
 }
 
-/// Candidates one particle keeps before de-duplication (the nearest ones).
-pub const MAX_WALL_CANDIDATES: usize = 16;
+/// `MAX_WALL_CANDIDATES`, as the length of the scratch arrays.
+const CANDIDATES: usize = MAX_WALL_CANDIDATES as usize;
 
 /// Effective radius of a wall contact on `feature` of `prim`, `offset` from the sphere's centre to
 /// the contact point: the sphere's, or for a cylinder's curved surface and rims the equivalent
@@ -407,49 +407,49 @@ pub struct ContactScratch {
 
 /// Working memory of the wall contacts (`select_wall_contacts`, `resolve_wall_contacts`).
 struct WallScratch {
-    candidates: [WallCandidate; MAX_WALL_CANDIDATES],
+    candidates: [WallCandidate; CANDIDATES],
     /// How many of `candidates` were found (duplicates too).
     found: usize,
     /// The wall row as it was, before the pass overwrites it in place.
-    old: [WallContactSlot; MAX_WALL_CANDIDATES],
+    old: [WallContactSlot; CANDIDATES],
     /// The candidates accepted after de-duplication, by index into `candidates`.
-    accepted: [usize; MAX_WALL_CANDIDATES],
+    accepted: [usize; CANDIDATES],
     /// Per accepted candidate: the old wall slot whose history it continues (`usize::MAX`: none),
     /// whether it stays in the row, whether it forms a bridge, the old slot whose bridge it takes
     /// over (`usize::MAX`: none), whether it shares overlap with a nearer contact that holds a
     /// bridge (its meniscus is that one's), and the deepest wedge it shares with a nearer
     /// contact with that contact's index in `accepted` (`deepest_shared_wedge`).
-    history_of: [usize; MAX_WALL_CANDIDATES],
-    keep: [bool; MAX_WALL_CANDIDATES],
-    forms: [bool; MAX_WALL_CANDIDATES],
-    bridge_from: [usize; MAX_WALL_CANDIDATES],
-    defers_bridge: [bool; MAX_WALL_CANDIDATES],
-    wedge: [Option<(Vec3A, usize)>; MAX_WALL_CANDIDATES],
+    history_of: [usize; CANDIDATES],
+    keep: [bool; CANDIDATES],
+    forms: [bool; CANDIDATES],
+    bridge_from: [usize; CANDIDATES],
+    defers_bridge: [bool; CANDIDATES],
+    wedge: [Option<(Vec3A, usize)>; CANDIDATES],
     /// Per old wall slot: continued by some accepted candidate.
-    taken: [bool; MAX_WALL_CANDIDATES],
+    taken: [bool; CANDIDATES],
     /// Per accepted candidate: its normal part (`resolve_wall_contacts`' first pass), and the
     /// pressing of the contacts whose friction it shares, each weighted by its link to them.
-    normals: [WallNormal; MAX_WALL_CANDIDATES],
-    fold_pressing: [f32; MAX_WALL_CANDIDATES],
+    normals: [WallNormal; CANDIDATES],
+    fold_pressing: [f32; CANDIDATES],
 }
 
 impl Default for WallScratch {
     fn default() -> Self {
         let none = WallCandidate { distance2: 0.0, feature: 0, primitive: 0, point: Vec3A::ZERO, offset: Vec3A::ZERO };
         WallScratch {
-            candidates: [none; MAX_WALL_CANDIDATES],
+            candidates: [none; CANDIDATES],
             found: 0,
-            old: [WallContactSlot::default(); MAX_WALL_CANDIDATES],
-            accepted: [0; MAX_WALL_CANDIDATES],
-            history_of: [usize::MAX; MAX_WALL_CANDIDATES],
-            keep: [false; MAX_WALL_CANDIDATES],
-            forms: [false; MAX_WALL_CANDIDATES],
-            bridge_from: [usize::MAX; MAX_WALL_CANDIDATES],
-            defers_bridge: [false; MAX_WALL_CANDIDATES],
-            wedge: [None; MAX_WALL_CANDIDATES],
-            taken: [false; MAX_WALL_CANDIDATES],
-            normals: [WallNormal::default(); MAX_WALL_CANDIDATES],
-            fold_pressing: [0.0; MAX_WALL_CANDIDATES],
+            old: [WallContactSlot::default(); CANDIDATES],
+            accepted: [0; CANDIDATES],
+            history_of: [usize::MAX; CANDIDATES],
+            keep: [false; CANDIDATES],
+            forms: [false; CANDIDATES],
+            bridge_from: [usize::MAX; CANDIDATES],
+            defers_bridge: [false; CANDIDATES],
+            wedge: [None; CANDIDATES],
+            taken: [false; CANDIDATES],
+            normals: [WallNormal::default(); CANDIDATES],
+            fold_pressing: [0.0; CANDIDATES],
         }
     }
 }
@@ -520,7 +520,7 @@ fn select_wall_contacts(
         if let Some((offset, feature)) = touching_point(prim, surface, x, residual, radius + bridge_reach) {
             let point = x + offset;
             let cand = WallCandidate { distance2: offset.length_squared(), feature, primitive: p, point, offset };
-            if found == MAX_WALL_CANDIDATES {
+            if found == CANDIDATES {
                 summary.wall_overflow += 1;
                 if !cand.precedes(&candidates[found - 1]) {
                     continue;

@@ -7,7 +7,7 @@ pub mod contacts;
 
 use crate::grid::neighbours::VerletList;
 use crate::grid::{CellLists, counting_sort};
-use crate::layout::{ContactSlot, ContactSummary, WALL_NEW_CONTACT};
+use crate::layout::{ContactSlot, ContactSummary, MAX_WALL_CANDIDATES, WALL_NEW_CONTACT};
 use crate::record::{Recorder, WallImpact};
 use crate::stepper::{Blowup, PassTotals, SimState, Stepper, TOTALS_CHUNK, check_blowup, inside_domain};
 use crate::world::World;
@@ -117,7 +117,7 @@ pub fn initial_state(world: &World) -> SimState {
 impl CpuStepper {
     /// `threads` = 0 uses every core.
     pub fn new(world: Arc<World>, state: SimState, threads: usize) -> Self {
-        assert!(world.wall_slots() <= 16, "wall slots are bounded by the de-duplication bookkeeping");
+        assert!(world.wall_slots() <= MAX_WALL_CANDIDATES as usize, "wall slots are bounded by the wall candidates");
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a rayon thread pool");
         let p = &world.params;
         let neighbours = VerletList::new(

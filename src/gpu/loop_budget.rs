@@ -24,9 +24,6 @@ use crate::world::World;
 /// Passes llvmpipe allows per batch of lanes before it ends every loop.
 pub const LLVMPIPE_LOOP_PASSES: u64 = 65_535;
 
-/// Wall candidates one particle keeps (`MAX_WALL_CANDIDATES` in contacts.wgsl).
-pub const WALL_CANDIDATES: u64 = 16;
-
 /// Neighbours the contact pass lists a round (`LISTED_NEIGHBOURS` in contacts.wgsl).
 pub const LISTED_NEIGHBOURS: u64 = 64;
 
@@ -161,7 +158,7 @@ pub fn contact_pass_bound(world: &World, lanes: u64) -> LoopBound {
     let history = slots.min(touching);
     let candidates = 9 * row;
     let walls = max_wall_candidates(world);
-    let w = WALL_CANDIDATES;
+    let w = crate::layout::MAX_WALL_CANDIDATES as u64;
     // The neighbour scan lists up to `LISTED_NEIGHBOURS` a round, so a lane takes up to
     // `rounds` rounds; a pass counts while any lane is in the loop, and lanes in different
     // rounds add their scans up, at most `lanes` of them.
