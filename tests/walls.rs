@@ -153,6 +153,12 @@ fn fold_material(law: Law, friction: f64) -> serde_json::Value {
 const FOLD_STIFFNESS: f64 = 2500.0;
 const FOLD_YOUNGS: f64 = 2e7;
 
+/// The energy of the one sphere of `st`, of `mass`, under gravity `g` along −z: kinetic, potential
+/// (from z = 0) and elastic in its contacts [J].
+fn energy_in_gravity(st: &granflow::stepper::SimState, mass: f64, g: f64) -> f64 {
+    st.particles.kinetic_energy() + mass * g * centre(st, 0).z + st.elastic_energy
+}
+
 /// The sphere of these tests resting on the wall of `world` under its weight.
 fn resting_under_weight(world: &granflow::world::World) -> Resting {
     let weight = sphere(Vec3::ZERO, RADIUS, Vec3::ZERO).mass as f64 * 9.81;
@@ -201,11 +207,7 @@ fn slide_across(
         s.step(&mut totals).expect("no blow-up");
         let force = s.wall_forces()[0].length() as f64;
         let st = s.state();
-        (
-            st.particles.kinetic_energy() + mass * g * centre(st, 0).z + st.elastic_energy,
-            force,
-            st.particles.position[0].x,
-        )
+        (energy_in_gravity(st, mass, g), force, st.particles.position[0].x)
     };
     let (e0, mut last_force, _) = advance(&mut s);
     let mut run = FoldCrossing { energy_drift: 0.0, force_change: 0.0, impacts: 0, furthest: 0.0, back: 0.0 };
@@ -631,11 +633,7 @@ fn rock_in_trough(material: serde_json::Value, rc: f64, trough: Trough, seconds:
         s.step(&mut totals).expect("no blow-up");
         let along = s.wall_forces()[0].y.abs() as f64;
         let st = s.state();
-        (
-            st.particles.kinetic_energy() + mass * g * centre(st, 0).z + st.elastic_energy,
-            along,
-            st.particles.velocity[0].x as f64,
-        )
+        (energy_in_gravity(st, mass, g), along, st.particles.velocity[0].x as f64)
     };
     let (e0, _, mut v_before) = energy(&mut s);
     let (mut drift, mut along, mut turns) = (0.0f64, 0.0f64, Vec::new());
@@ -941,10 +939,7 @@ fn leave_the_top(
     let start = sphere(at.as_vec3(), RADIUS, Vec3::ZERO);
     let mut s = stepper(&world, &[start], 1);
     let mut totals = granflow::record::Totals::default();
-    let energy = |s: &mut granflow::cpu::CpuStepper| {
-        let st = s.state();
-        st.particles.kinetic_energy() + mass * g * centre(st, 0).z + st.elastic_energy
-    };
+    let energy = |s: &mut granflow::cpu::CpuStepper| energy_in_gravity(s.state(), mass, g);
     // The spring's energy at the start: the stepper reports it only once a step has evaluated the contact.
     let (e0, z0, dt) = (energy(&mut s) + resting.elastic_energy, start.position.z as f64, world.timing.dt);
     // The angle of a centre from the top: about the axis, or about the dome's centre.
