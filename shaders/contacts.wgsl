@@ -137,6 +137,8 @@ fn wall_velocity(prim: WallPrimitive, q: vec3<f32>) -> vec3<f32> {
 struct Touch {
     offset: vec3<f32>,
     feature: u32,
+    // A triangle's edge where `feature` is an edge (0 otherwise).
+    edge: u32,
     found: bool,
 }
 
@@ -149,6 +151,7 @@ fn touching_point(prim: WallPrimitive, surface: CellSurface, x: vec3<f32>, resid
     let b = (prim.b - x) - residual;
     var offset: vec3<f32>;
     var feature = FEATURE_FACE;
+    var edge = 0u;
     let origin = vec3<f32>(0.0);
     if prim.kind == PRIMITIVE_TRIANGLE {
         let cp = closest_point_on_triangle(origin, a, b, (prim.c - x) - residual);
@@ -157,6 +160,7 @@ fn touching_point(prim: WallPrimitive, surface: CellSurface, x: vec3<f32>, resid
         if feature == FEATURE_FACE {
             offset = prim.normal * -distance_from_plane(prim.normal, surface, x, residual);
         } else if feature == FEATURE_EDGE {
+            edge = cp.edge;
             let outwards = edge_normal(prim, cp.edge);
             let outside = distance_from_edge(outwards, cp.edge, surface, x, residual);
             offset = prim.normal * -distance_from_plane(prim.normal, surface, x, residual) - outwards * outside;
@@ -164,13 +168,13 @@ fn touching_point(prim: WallPrimitive, surface: CellSurface, x: vec3<f32>, resid
     } else if prim.kind == PRIMITIVE_PLANE {
         let distance = distance_from_plane(prim.normal, surface, x, residual);
         if distance <= 0.0 {
-            return Touch(vec3<f32>(0.0), 0u, false);
+            return Touch(vec3<f32>(0.0), 0u, 0u, false);
         }
         offset = prim.normal * -distance;
     } else {
         let cp = closest_point_on_cylinder(origin, a, b, prim.c.x, prim.c.y > 0.5);
         if !cp.found {
-            return Touch(vec3<f32>(0.0), 0u, false);
+            return Touch(vec3<f32>(0.0), 0u, 0u, false);
         }
         feature = cp.feature;
         // The CPU's touching_point says why: to the curved surface, the rim, or the disc alone.
@@ -184,7 +188,7 @@ fn touching_point(prim: WallPrimitive, surface: CellSurface, x: vec3<f32>, resid
             }
         }
     }
-    return Touch(offset, feature, dot(offset, offset) < radius * radius);
+    return Touch(offset, feature, edge, dot(offset, offset) < radius * radius);
 }
 
 // Whether `point` (an offset from the full centre) lies in the solid of `prim` (the CPU's
@@ -234,7 +238,7 @@ struct WallNormal {
     contact_velocity: vec3<f32>,
     r_eff: f32,
     law: NormalContact,
-    wedge_normal: vec3<f32>,
+    wedge_gradient: vec3<f32>,
     wedge_law: NormalContact,
     pressing: f32,
     parent: u32,
@@ -271,6 +275,7 @@ fn wedge_part(farther: f32, nearer: f32, wedge: f32) -> f32 {
 struct WallCandidate {
     distance2: f32,
     feature: u32,
+    edge: u32,
     primitive: u32,
     // The contact point (world), and its offset from the full centre.
     point: vec3<f32>,
@@ -511,7 +516,7 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         if !touch.found {
             continue;
         }
-        let cand = WallCandidate(dot(touch.offset, touch.offset), touch.feature, p, x + touch.offset, touch.offset);
+        let cand = WallCandidate(dot(touch.offset, touch.offset), touch.feature, touch.edge, p, x + touch.offset, touch.offset);
         if found == MAX_WALL_CANDIDATES {
             summary.wall_overflow += 1u;
             if !precedes(cand, candidates[found - 1u]) {
@@ -534,16 +539,20 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         var duplicate = false;
         let prim = primitives[cand.primitive];
         if prim.kind == PRIMITIVE_TRIANGLE {
-            // On a nearer candidate's triangle, the point is no contact of its own
-            // (physics::wall_geometry::lies_on_triangle); else the accepted contacts' rules.
-            for (var j = 0u; j < k; j += 1u) {
-                let nearer = primitives[candidates[j].primitive];
-                if nearer.kind == PRIMITIVE_TRIANGLE && lies_on_triangle(cand.point, nearer.a, nearer.b, nearer.c, radius) {
+            // On another candidate's triangle, the point is no contact of its own
+            // (physics::wall_geometry::lies_on_other_contact); else the accepted contacts' rules.
+            let contact = TriangleContact(cand.point, cand.offset, cand.feature, prim.a, prim.b, prim.c);
+            for (var j = 0u; j < found; j += 1u) {
+                let other_cand = candidates[j];
+                let other = primitives[other_cand.primitive];
+                if j != k && other.kind == PRIMITIVE_TRIANGLE && lies_on_other_contact(
+                        contact, TriangleContact(other_cand.point, other_cand.offset, other_cand.feature, other.a, other.b,
+                                         other.c),
+                        j < k, radius) {
                     duplicate = true;
                     break;
                 }
             }
-            let contact = TriangleContact(cand.point, cand.offset, cand.feature, prim.a, prim.b, prim.c);
             for (var a = 0u; a < n_accepted && !duplicate; a += 1u) {
                 let other_cand = candidates[accepted[a]];
                 let other = primitives[other_cand.primitive];
@@ -621,14 +630,14 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         forms[a] = false;
         bridge_from[a] = EMPTY_SLOT;
         defers_bridge[a] = false;
-        wedges[a] = WedgePoint(vec3<f32>(0.0), false);
+        wedges[a] = WedgePoint(vec3<f32>(0.0), vec2<f32>(0.0), false);
         if gap < 0.0 {
             keep[a] = true;
             // The deepest wedge this contact shares with a nearer one (the CPU's
             // deepest_shared_wedge): where its point lies in both contacts' walls, as far as the
             // sphere reaches them, in one of each wall's primitives among the candidates,
             // duplicates too.
-            var wedge = WedgePoint(vec3<f32>(0.0), false);
+            var wedge = WedgePoint(vec3<f32>(0.0), vec2<f32>(0.0), false);
             var wedge_with = 0u;
             for (var b = 0u; b < a; b += 1u) {
                 let nearer = candidates[accepted[b]];
@@ -738,8 +747,12 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
             let wedge = wedges[a];
             if wedge.found {
                 let depth = sqrt(dot(wedge.point, wedge.point));
-                m.wedge_normal = wedge.point / depth;
-                m.wedge_law = normal_force(table, radius - depth, dot(v - surface, m.wedge_normal), mass, r_eff);
+                let nearer = candidates[accepted[wedge_with_of[a]]];
+                let nearer_turning = normal_turning(primitives[nearer.primitive], nearer.feature, nearer.edge, nearer.point,
+                                                    nearer.offset);
+                let turning = normal_turning(prim, cand.feature, cand.edge, cand.point, cand.offset);
+                m.wedge_gradient = wedge_direction(wedge, nearer.offset, nearer_turning, cand.offset, turning);
+                m.wedge_law = normal_force(table, radius - depth, dot(v - surface, m.wedge_gradient), mass, r_eff);
                 m.parent = wedge_with_of[a];
                 m.link = fold_link(radius - depth, -gap);
                 farther_part = wedge_part(m.law.force, normals[m.parent].law.force, m.wedge_law.force);
@@ -796,7 +809,7 @@ fn particle_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num
         var r = ContactResult();
         var wedge_force = vec3<f32>(0.0);
         if wedge.found {
-            wedge_force = m.wedge_normal * m.wedge_law.force;
+            wedge_force = m.wedge_gradient * m.wedge_law.force;
             summary.wall_damping -= m.wedge_law.damping_power * dt;
             summary.elastic_energy -= m.wedge_law.elastic_energy;
         }

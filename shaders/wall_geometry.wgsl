@@ -223,12 +223,19 @@ fn is_flat(contact: TriangleContact, radius: f32) -> bool {
     return sqrt(dot(lateral, lateral)) <= same_point_tolerance(contact.point, radius);
 }
 
+// Whether a candidate triangle contact is none of its own because its point lies on `other`'s
+// triangle, decided from the points whichever the order puts first; of two each on the other's
+// triangle, the face before the edge before the vertex, then the first in the order
+// (physics::wall_geometry::lies_on_other_contact).
+fn lies_on_other_contact(candidate: TriangleContact, other: TriangleContact, other_first: bool, radius: f32) -> bool {
+    return lies_on_triangle(candidate.point, other.a, other.b, other.c, radius)
+        && (!lies_on_triangle(other.point, candidate.a, candidate.b, candidate.c, radius)
+            || other.feature < candidate.feature || (other.feature == candidate.feature && other_first));
+}
+
 // Whether a candidate triangle contact duplicates an accepted one (the rules of the CPU's
 // physics::wall_geometry::is_duplicate_contact).
 fn is_duplicate_contact(candidate: TriangleContact, accepted: TriangleContact, radius: f32) -> bool {
-    if lies_on_triangle(accepted.point, candidate.a, candidate.b, candidate.c, radius) {
-        return true;
-    }
     let in_accepted_plane = lies_in_plane_of(candidate.point, accepted.a, accepted.b, accepted.c, radius);
     return (in_accepted_plane && candidate.feature != FEATURE_FACE && accepted.feature == FEATURE_FACE)
         || (in_accepted_plane && lies_in_plane_of(accepted.point, candidate.a, candidate.b, candidate.c, radius)
@@ -237,30 +244,93 @@ fn is_duplicate_contact(candidate: TriangleContact, accepted: TriangleContact, r
 
 struct WedgePoint {
     point: vec3<f32>,
+    // y = shares.x o1 + shares.y o2 (physics::wall_geometry::WedgePoint).
+    shares: vec2<f32>,
     found: bool,
 }
 
 // Where two wall contacts' tangent half-spaces overlap, the closest point of that overlap to the
-// sphere's centre (offsets from it), when within the radius
+// sphere's centre (offsets from it), when within the radius, and its shares
 // (physics::wall_geometry::shared_wedge_point).
 fn shared_wedge_point(first: vec3<f32>, second: vec3<f32>, radius: f32) -> WedgePoint {
     let apart = first - second;
     let first_behind = dot(first, apart);
     let second_behind = -dot(second, apart);
     var point: vec3<f32>;
+    var shares: vec2<f32>;
     if first_behind <= 0.0 {
         point = second;
+        shares = vec2<f32>(0.0, 1.0);
     } else if second_behind <= 0.0 {
         point = first;
+        shares = vec2<f32>(1.0, 0.0);
     } else {
         let along = apart + second * (second_behind / dot(second, second));
         let along2 = dot(along, along);
         if along2 <= 0.0 {
-            return WedgePoint(vec3<f32>(0.0), false);
+            return WedgePoint(vec3<f32>(0.0), vec2<f32>(0.0), false);
         }
-        point = second + along * (first_behind / along2);
+        let back = first * (first_behind / dot(first, first)) - apart;
+        let share_first = first_behind / along2;
+        point = second + along * share_first;
+        shares = vec2<f32>(share_first, second_behind / dot(back, back));
     }
-    return WedgePoint(point, dot(point, point) < radius * radius);
+    return WedgePoint(point, shares, dot(point, point) < radius * radius);
+}
+
+// How a wall contact's normal turns as the centre moves (physics::wall_geometry::NormalTurning).
+struct NormalTurning {
+    direction: vec3<f32>,
+    along: f32,
+    across: f32,
+}
+
+// (I - dq/dx) w for w in the contact's tangent plane (NormalTurning::unfollowed).
+fn unfollowed(turning: NormalTurning, w: vec3<f32>) -> vec3<f32> {
+    return w * turning.across + turning.direction * ((turning.along - turning.across) * dot(turning.direction, w));
+}
+
+// The turning of a contact on `feature` of `prim` (physics::wall_geometry::normal_turning).
+fn normal_turning(prim: WallPrimitive, feature: u32, edge: u32, point: vec3<f32>, offset: vec3<f32>) -> NormalTurning {
+    if prim.kind == PRIMITIVE_TRIANGLE && feature == FEATURE_EDGE {
+        var vertices = array<vec3<f32>, 3>(prim.a, prim.b, prim.c);
+        let along = vertices[(edge + 1u) % 3u] - vertices[edge];
+        return NormalTurning(along / sqrt(dot(along, along)), 0.0, 1.0);
+    }
+    if prim.kind == PRIMITIVE_TRIANGLE && feature == FEATURE_VERTEX {
+        return NormalTurning(vec3<f32>(0.0), 1.0, 1.0);
+    }
+    if prim.kind == PRIMITIVE_CYLINDER && feature != FEATURE_DISC {
+        let axis = prim.normal;
+        let radius = prim.c.x;
+        let across_axis = offset - axis * dot(axis, offset);
+        let off_axis = sqrt(dot(across_axis, across_axis));
+        let outer = feature == FEATURE_FACE || feature == FEATURE_EDGE;
+        var from_axis = radius - off_axis;
+        if outer {
+            from_axis = radius + off_axis;
+        }
+        if from_axis <= 0.0 {
+            return NormalTurning(vec3<f32>(0.0), 1.0, 1.0);
+        }
+        let rate = 1.0 - radius / from_axis;
+        if feature == FEATURE_FACE || feature == FEATURE_INNER_FACE {
+            return NormalTurning(axis, 0.0, rate);
+        }
+        let from_start = point - prim.a;
+        let tangent = cross(axis, from_start - axis * dot(axis, from_start));
+        return NormalTurning(tangent / sqrt(dot(tangent, tangent)), rate, 1.0);
+    }
+    return NormalTurning(vec3<f32>(0.0), 0.0, 0.0);
+}
+
+// The direction of a shared wedge's force on the sphere, the gradient of its depth
+// (physics::wall_geometry::wedge_direction).
+fn wedge_direction(wedge: WedgePoint, first: vec3<f32>, first_turning: NormalTurning, second: vec3<f32>,
+                   second_turning: NormalTurning) -> vec3<f32> {
+    let y = wedge.point;
+    let turned = unfollowed(first_turning, y - first) * wedge.shares.x + unfollowed(second_turning, y - second) * wedge.shares.y;
+    return (y - turned) / sqrt(dot(y, y));
 }
 
 // Distance from p to the solid of a cylinder: a roll's body and end discs, a drum's shell

@@ -650,6 +650,70 @@ fn rock_in_trough(material: serde_json::Value, rc: f64, trough: Trough, seconds:
     Rocking { drift, along, turns, sliding: totals.wall_sliding / release, release: (angle, from_axis), world, start }
 }
 
+/// The work the walls do on a frictionless sphere of `world` held at its resting overlap
+/// `overlap` on the bowl of radius `rc` about the origin, carried quasi-statically round a circle
+/// of angular radius `rho` about the direction `about` (unit, from the bowl's centre), in `points`
+/// steps: each point a fresh sphere at rest, one step, its wall force and centre after it
+/// (trapezoids), as a fraction of the elastic energy at the first point.
+fn loop_work(
+    world: &std::sync::Arc<granflow::world::World>,
+    rc: f64,
+    overlap: f64,
+    about: glam::DVec3,
+    rho: f64,
+    points: usize,
+) -> f64 {
+    let length = rc - RADIUS as f64 + overlap;
+    let (across, along) = (about.cross(glam::DVec3::Y).normalize(), glam::DVec3::Y);
+    let at = |k: usize| {
+        let t = std::f64::consts::TAU * k as f64 / points as f64;
+        let u = (about + (along * t.cos() + across * t.sin()) * rho).normalize();
+        let mut s = stepper(world, &[sphere((u * length).as_vec3(), RADIUS, Vec3::ZERO)], 1);
+        step(&mut s, 1);
+        let force = -s.wall_forces()[0].as_dvec3();
+        (centre(s.state(), 0), force, s.state().elastic_energy)
+    };
+    let first = at(0);
+    let (mut work, mut before) = (0.0, first);
+    for k in 1..=points {
+        let next = at(k);
+        work += 0.5 * (before.1 + next.1).dot(next.0 - before.0);
+        before = next;
+    }
+    work / first.2
+}
+
+/// A frictionless sphere carried quasi-statically round closed loops in the doubly curved bowl
+/// of R_c = 1.5 r in 3° cells (`sphere_cap_triangles`, each square split by a diagonal, many of
+/// them shallow ridges, whose edge contacts turn with the centre), at its resting overlap, gets
+/// back the work it gave, as it would if the walls' force were the gradient of the elastic
+/// energy: loops of 0.01 rad (25 µm) about four points 5° from the bottom, the work round each
+/// within 3×10⁻⁴ of the elastic energy. Measured: 8.8×10⁻⁵, 7×10⁻⁷, 1.5×10⁻⁴ and −2.0×10⁻⁴; the last
+/// two come from the events the rule for three or more contacts still steps at (validation.md,
+/// Known defects). Before a shared wedge's force followed the gradient of its depth, and before a
+/// face contact and the neighbour's edge contact on it were told apart by their points rather
+/// than by the roundings of their distances, the first two took 1.6×10⁻³ and 5.9×10⁻⁴.
+#[test]
+fn a_sphere_carried_round_a_loop_in_a_doubly_curved_bowl_gets_back_its_work() {
+    let rc = 1.5 * RADIUS as f64;
+    let cell = rc * 3f64.to_radians();
+    let bowl = sphere_cap_triangles(rc, 0.0, -1.0, cell, -4..5, -4..3);
+    let world =
+        world(&base_case(fold_material(Law::Linear, 0.0), [0.0, 0.0, -9.81], mesh_wall(mesh_stl("bowl", &bowl)), 0.02));
+    let resting = resting_under_weight(&world);
+    let tilt = 5f64.to_radians();
+    let bottom = glam::DVec3::new(tilt.sin(), 0.0, -tilt.cos());
+    let (across, along) = (bottom.cross(glam::DVec3::Y), glam::DVec3::Y);
+    let mut worst = 0.0f64;
+    for (dx, dy) in [(0.0, 0.0), (0.01, 0.01), (-0.01, 0.02), (0.02, -0.01)] {
+        let centre = (bottom + across * dx + along * dy).normalize();
+        let work = loop_work(&world, rc, resting.overlap, centre, 0.01, 4000);
+        println!("loop about ({dx}, {dy}) rad: work {work:+.3e} of the elastic energy");
+        worst = worst.max(work.abs());
+    }
+    assert!(worst < 3e-4, "a closed loop took {worst:.3e} of the elastic energy");
+}
+
 #[test]
 fn a_sphere_rocking_in_a_finely_tessellated_trough_keeps_its_energy() {
     // Troughs of 1° facets, frictionless, undamped, `fold_material` contacts: R_c = 10 r (facets 0.87 mm by

@@ -21,9 +21,10 @@ use crate::grid::neighbours::NeighbourList;
 use crate::layout::*;
 use crate::physics::capillary::{bridge_share, capillary_force, rupture_distance, viscous_bridge_force};
 use crate::physics::wall_geometry::{
-    TriangleContact, closest_point_on_cylinder, closest_point_on_triangle, distance_from_edge, distance_from_plane,
-    distance_to_cylinder_solid, edge_normal, is_duplicate_contact, lies_on_triangle, offset_from_axis, offset_from_end,
-    same_point_tolerance, shared_wedge_point,
+    NormalTurning, TriangleContact, WedgePoint, closest_point_on_cylinder, closest_point_on_triangle,
+    distance_from_edge, distance_from_plane, distance_to_cylinder_solid, edge_normal, is_duplicate_contact,
+    lies_on_other_contact, normal_turning, offset_from_axis, offset_from_end, same_point_tolerance, shared_wedge_point,
+    wedge_direction,
 };
 use crate::physics::{NormalContact, normal_force, rolling_torque, tangential_force};
 use crate::world::World;
@@ -246,16 +247,16 @@ fn touching_point(
     x: Vec3A,
     residual: Vec3A,
     radius: f32,
-) -> Option<(Vec3A, u32)> {
+) -> Option<(Vec3A, u32, u32)> {
     let from_centre = |q: [f32; 3]| (Vec3A::from(q) - x) - residual;
     let normal = Vec3A::from(prim.normal);
-    let (offset, feature) = match prim.kind {
+    let (offset, feature, edge) = match prim.kind {
         PRIMITIVE_TRIANGLE => {
             let cp =
                 closest_point_on_triangle(Vec3A::ZERO, from_centre(prim.a), from_centre(prim.b), from_centre(prim.c));
             let distance = || distance_from_plane(normal, surface, x, residual);
             match cp.feature {
-                FEATURE_FACE => (normal * -distance(), FEATURE_FACE),
+                FEATURE_FACE => (normal * -distance(), FEATURE_FACE, 0),
                 // An edge's point, interpolated towards an end perhaps a metre away, would carry
                 // that end's rounding: it is the foot of the centre on the edge's line, stepped
                 // back along the normal by the face's distance and within the plane by the
@@ -263,9 +264,9 @@ fn touching_point(
                 FEATURE_EDGE => {
                     let outwards = edge_normal(prim, cp.edge);
                     let outside = distance_from_edge(outwards, cp.edge, surface, x, residual);
-                    (normal * -distance() - outwards * outside, FEATURE_EDGE)
+                    (normal * -distance() - outwards * outside, FEATURE_EDGE, cp.edge)
                 }
-                _ => (cp.point, cp.feature),
+                _ => (cp.point, cp.feature, 0),
             }
         }
         PRIMITIVE_PLANE => {
@@ -274,7 +275,7 @@ fn touching_point(
             if distance <= 0.0 {
                 return None;
             }
-            (normal * -distance, FEATURE_FACE)
+            (normal * -distance, FEATURE_FACE, 0)
         }
         _ => {
             let inside = prim.c[1] > 0.5;
@@ -292,10 +293,10 @@ fn touching_point(
                 FEATURE_DISC => to_end_plane(),
                 _ => to_surface() + to_end_plane(),
             };
-            (offset, cp.feature)
+            (offset, cp.feature, 0)
         }
     };
-    if offset.length_squared() < radius * radius { Some((offset, feature)) } else { None }
+    if offset.length_squared() < radius * radius { Some((offset, feature, edge)) } else { None }
 }
 
 /// Whether `point` (an offset from the sphere's full centre, as in `touching_point`) lies in the
@@ -321,6 +322,8 @@ fn lies_in_solid(prim: &WallPrimitive, x: Vec3A, residual: Vec3A, point: Vec3A, 
 struct WallCandidate {
     distance2: f32,
     feature: u32,
+    /// A triangle's edge, 0 ab, 1 bc, 2 ca, where `feature` is an edge (0 otherwise).
+    edge: u32,
     primitive: u32,
     /// The contact point, world coordinates (f32 centre plus `offset`).
     point: Vec3A,
@@ -329,6 +332,12 @@ struct WallCandidate {
 }
 
 impl WallCandidate {
+    /// Its offset and how its normal turns (`normal_turning`), for the force of a wedge it shares.
+    fn turning(&self, inp: &ContactInputs) -> (Vec3A, NormalTurning) {
+        let prim = &inp.walls.primitives[self.primitive as usize];
+        (self.offset, normal_turning(prim, self.feature, self.edge, self.point, self.offset))
+    }
+
     fn precedes(&self, other: &WallCandidate) -> bool {
         (self.distance2, self.feature, self.primitive) < (other.distance2, other.feature, other.primitive)
     }
@@ -424,7 +433,7 @@ struct WallScratch {
     forms: [bool; CANDIDATES],
     bridge_from: [usize; CANDIDATES],
     defers_bridge: [bool; CANDIDATES],
-    wedge: [Option<(Vec3A, usize)>; CANDIDATES],
+    wedge: [Option<(WedgePoint, usize)>; CANDIDATES],
     /// Per old wall slot: continued by some accepted candidate.
     taken: [bool; CANDIDATES],
     /// Per accepted candidate: its normal part (`resolve_wall_contacts`' first pass), and the
@@ -435,7 +444,14 @@ struct WallScratch {
 
 impl Default for WallScratch {
     fn default() -> Self {
-        let none = WallCandidate { distance2: 0.0, feature: 0, primitive: 0, point: Vec3A::ZERO, offset: Vec3A::ZERO };
+        let none = WallCandidate {
+            distance2: 0.0,
+            feature: 0,
+            edge: 0,
+            primitive: 0,
+            point: Vec3A::ZERO,
+            offset: Vec3A::ZERO,
+        };
         WallScratch {
             candidates: [none; CANDIDATES],
             found: 0,
@@ -517,9 +533,9 @@ fn select_wall_contacts(
     let mut found = 0usize;
     for (&p, surface) in wall_cell.iter().zip(wall_surfaces) {
         let prim = &inp.walls.primitives[p as usize];
-        if let Some((offset, feature)) = touching_point(prim, surface, x, residual, radius + bridge_reach) {
+        if let Some((offset, feature, edge)) = touching_point(prim, surface, x, residual, radius + bridge_reach) {
             let point = x + offset;
-            let cand = WallCandidate { distance2: offset.length_squared(), feature, primitive: p, point, offset };
+            let cand = WallCandidate { distance2: offset.length_squared(), feature, edge, primitive: p, point, offset };
             if found == CANDIDATES {
                 summary.wall_overflow += 1;
                 if !cand.precedes(&candidates[found - 1]) {
@@ -538,8 +554,9 @@ fn select_wall_contacts(
         }
     }
     *found_out = found;
-    // De-duplicate: a triangle contact whose point lies on a nearer candidate's triangle is none
-    // of its own (`lies_on_triangle`), and one that repeats an accepted contact is that contact.
+    // De-duplicate: a triangle contact whose point lies on another candidate's triangle is none
+    // of its own (`lies_on_other_contact`), and one that repeats an accepted contact is that
+    // contact.
     let triangle_contact = |cand: &WallCandidate| {
         let prim = &inp.walls.primitives[cand.primitive as usize];
         (prim.kind == PRIMITIVE_TRIANGLE).then(|| TriangleContact {
@@ -551,10 +568,12 @@ fn select_wall_contacts(
     };
     for k in 0..found {
         let duplicate = triangle_contact(&candidates[k]).is_some_and(|cand| {
-            candidates[..k]
+            candidates[..found]
                 .iter()
-                .filter_map(triangle_contact)
-                .any(|nearer| lies_on_triangle(cand.point, nearer.triangle, radius))
+                .enumerate()
+                .filter(|&(o, _)| o != k)
+                .filter_map(|(o, other)| triangle_contact(other).map(|t| (o, t)))
+                .any(|(o, other)| lies_on_other_contact(&cand, &other, o < k, radius))
                 || accepted[..n_accepted]
                     .iter()
                     .filter_map(|&a| triangle_contact(&candidates[a]))
@@ -677,7 +696,7 @@ fn deepest_shared_wedge(
     candidates: &[WallCandidate],
     nearer: &[usize],
     cand: &WallCandidate,
-) -> Option<(Vec3A, usize)> {
+) -> Option<(WedgePoint, usize)> {
     let (x, residual, radius) = (body.x, body.residual, body.radius);
     let in_wall = |wall: u32, point: Vec3A| {
         candidates.iter().any(|c| {
@@ -686,15 +705,15 @@ fn deepest_shared_wedge(
         })
     };
     let wall = inp.walls.primitives[cand.primitive as usize].wall;
-    let mut deepest = None::<(Vec3A, usize)>;
+    let mut deepest = None::<(WedgePoint, usize)>;
     for (b, &k) in nearer.iter().enumerate() {
         let other = &candidates[k];
-        if let Some(point) = shared_wedge_point(other.offset, cand.offset, radius)
-            && deepest.is_none_or(|(d, _)| point.length_squared() < d.length_squared())
-            && in_wall(wall, point)
-            && in_wall(inp.walls.primitives[other.primitive as usize].wall, point)
+        if let Some(shared) = shared_wedge_point(other.offset, cand.offset, radius)
+            && deepest.is_none_or(|(d, _)| shared.point.length_squared() < d.point.length_squared())
+            && in_wall(wall, shared.point)
+            && in_wall(inp.walls.primitives[other.primitive as usize].wall, shared.point)
         {
-            deepest = Some((point, b));
+            deepest = Some((shared, b));
         }
     }
     deepest
@@ -757,7 +776,8 @@ struct WallNormal {
     r_eff: f32,
     /// The normal law (touching contacts only).
     law: Option<NormalContact>,
-    /// The wedge shared with a nearer contact: its normal and its normal law.
+    /// The wedge shared with a nearer contact: the gradient of its depth (`wedge_direction`) and
+    /// its normal law.
     wedge: Option<(Vec3A, NormalContact)>,
     /// The normal force pressing the contact for friction: its own, less its part of each wedge
     /// it shares with another (`wedge_part`).
@@ -834,12 +854,13 @@ fn resolve_wall_contacts(
         let law = (gap < 0.0).then(|| normal_force(table, -gap, contact_velocity.dot(normal), mass, r_eff));
         let (mut shared, mut parent, mut link) = (None, a, 0.0);
         if let Some((point, b)) = wedge[a] {
-            let depth = point.length();
-            let wedge_normal = point / depth;
+            let depth = point.point.length();
+            let (nearer, this) = (candidates[accepted[b]].turning(inp), cand.turning(inp));
+            let direction = wedge_direction(&point, (nearer.0, &nearer.1), (this.0, &this.1));
             // The wedge's depth changes with the centre's motion alone (the sphere's spin moves no
-            // point of the wedge).
-            let n = normal_force(table, radius - depth, (v - surface).dot(wedge_normal), mass, r_eff);
-            (shared, parent, link) = (Some((wedge_normal, n)), b, fold_link(radius - depth, -gap));
+            // point of the wedge), at the rate of its gradient.
+            let n = normal_force(table, radius - depth, (v - surface).dot(direction), mass, r_eff);
+            (shared, parent, link) = (Some((direction, n)), b, fold_link(radius - depth, -gap));
         }
         let own = law.map_or(0.0, |n| n.force);
         let wedge_force = shared.map_or(0.0, |(_, s)| s.force);
@@ -883,8 +904,8 @@ fn resolve_wall_contacts(
         }
         let mut result = ContactResult::default();
         let mut wedge_force = Vec3A::ZERO;
-        if let Some((wedge_normal, n)) = shared {
-            wedge_force = wedge_normal * n.force;
+        if let Some((wedge_gradient, n)) = shared {
+            wedge_force = wedge_gradient * n.force;
             summary.wall_damping -= n.damping_power * dt;
             summary.elastic_energy -= n.elastic_energy;
         }

@@ -204,8 +204,8 @@ pub fn contact_pass_bound(world: &World, lanes: u64) -> LoopBound {
         LoopTerm { what: format!("wall candidates (up to {walls} primitives binned to one cell)"), passes: walls + 1 },
         LoopTerm { what: format!("sorting wall candidates ({w} kept)"), passes: walls * (w + 1) },
         LoopTerm {
-            what: "wall de-duplication: against the nearer candidates' triangles and the accepted contacts".into(),
-            passes: (w + 1) + w * (w + 1) / 2 + w * (wall_slots + 1),
+            what: "wall de-duplication: against the other candidates' triangles and the accepted contacts".into(),
+            passes: (w + 1) + w * (w + 1) + w * (wall_slots + 1),
         },
         LoopTerm {
             what: format!("wedges shared with nearer wall contacts, each checked against the {w} candidates"),

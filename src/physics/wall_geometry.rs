@@ -4,7 +4,7 @@
 
 use crate::layout::{
     CellSurface, FEATURE_DISC, FEATURE_EDGE, FEATURE_FACE, FEATURE_INNER_EDGE, FEATURE_INNER_FACE, FEATURE_VERTEX,
-    WallPrimitive,
+    PRIMITIVE_CYLINDER, PRIMITIVE_TRIANGLE, WallPrimitive,
 };
 use glam::Vec3A;
 
@@ -177,18 +177,37 @@ pub fn same_point_tolerance(point: Vec3A, radius: f32) -> f32 {
     1e-4 * radius + 4.0 * f32::EPSILON * point.abs().max_element()
 }
 
-/// Whether `point` lies on `triangle`, to within `same_point_tolerance`. A candidate whose point
-/// lies on the triangle of a nearer candidate, accepted or itself dropped, is no contact of its
-/// own (`cpu::contacts::select_wall_contacts`): the distance to a triangle is convex over it, so
-/// from that point it falls towards the nearer triangle's closest point, and the point is no local
-/// minimum of the distance to the mesh. That is a shared edge or vertex of a flat or convex mesh,
-/// which every triangle around it reports, and an edge seen through a neighbour that was itself
-/// dropped: at a fold, the flat face's triangle that touches the fold line only at a vertex, or the
-/// diagonal of a CAD strip whose other half reports the fold line.
+/// Whether `point` lies on `triangle`, to within `same_point_tolerance`.
 pub fn lies_on_triangle(point: Vec3A, triangle: [Vec3A; 3], radius: f32) -> bool {
     let tolerance = same_point_tolerance(point, radius);
     let [a, b, c] = triangle;
     closest_point_on_triangle(point, a, b, c).point.distance_squared(point) <= tolerance * tolerance
+}
+
+/// Whether a candidate triangle contact is none of its own because its point lies on `other`'s
+/// triangle (`lies_on_triangle`), accepted or itself dropped (`cpu::contacts::select_wall_contacts`):
+/// the distance to a triangle is convex over it, so from that point it falls towards the other's
+/// closest point, which is nearer, and the point is no local minimum of the distance to the mesh.
+/// That is a shared edge or vertex of a flat or convex mesh, which every triangle around it
+/// reports, and an edge seen through a neighbour that was itself dropped: at a fold, the flat
+/// face's triangle that touches the fold line only at a vertex, or the diagonal of a CAD strip
+/// whose other half reports the fold line. Decided from the points, whichever of the two the
+/// order by distance puts first: over a shallow ridge a face contact and the neighbour's edge
+/// contact on it lie a few units in the last place apart in distance, and taken as the nearer,
+/// the edge once dropped the face, whose plane and wedges differ (validation.md, Walls). Where
+/// each point lies on the other's triangle (both report one shared edge or vertex) they are one
+/// contact, kept once: the face before the edge before the vertex, then the one first in the
+/// order (`other_first`).
+pub fn lies_on_other_contact(
+    candidate: &TriangleContact,
+    other: &TriangleContact,
+    other_first: bool,
+    radius: f32,
+) -> bool {
+    lies_on_triangle(candidate.point, other.triangle, radius)
+        && (!lies_on_triangle(other.point, candidate.triangle, radius)
+            || other.feature < candidate.feature
+            || (other.feature == candidate.feature && other_first))
 }
 
 /// A triangle's contact with a sphere: the closest point, its offset from the sphere's centre,
@@ -222,11 +241,10 @@ fn lies_in_plane_of(point: Vec3A, triangle: [Vec3A; 3], radius: f32) -> bool {
     (point - triangle[0]).dot(unit_normal(triangle)).abs() <= same_point_tolerance(point, radius)
 }
 
-/// Whether a candidate triangle contact duplicates an accepted one, besides lying on a nearer
-/// candidate's triangle (`lies_on_triangle`). Candidates are visited nearest first, faces before
-/// edges before vertices, so each real contact is taken once. A candidate is the same contact when
-/// - the accepted point lies on the candidate's triangle (a shared edge or vertex, where the
-///   roundings of two distances a fraction of a unit in the last place apart put the edge first);
+/// Whether a candidate triangle contact duplicates an accepted one, besides lying on another
+/// candidate's triangle (`lies_on_other_contact`, which also settles an accepted point on the
+/// candidate's triangle). Candidates are visited nearest first, faces before edges before
+/// vertices, so each real contact is taken once. A candidate is the same contact when
 /// - it is an edge or vertex contact whose point lies in the plane of an accepted face contact (a
 ///   neighbour's edge seen through the face of a flat mesh);
 /// - the two triangles are coplanar where they touch, each point in the other's plane, and one
@@ -235,9 +253,6 @@ fn lies_in_plane_of(point: Vec3A, triangle: [Vec3A; 3], radius: f32) -> bool {
 ///   particle in the corner of a hole touches two coplanar triangles' edges, neither flat, and
 ///   both act).
 pub fn is_duplicate_contact(candidate: &TriangleContact, accepted: &TriangleContact, radius: f32) -> bool {
-    if lies_on_triangle(accepted.point, candidate.triangle, radius) {
-        return true;
-    }
     let in_accepted_plane = lies_in_plane_of(candidate.point, accepted.triangle, radius);
     (in_accepted_plane && candidate.feature != FEATURE_FACE && accepted.feature == FEATURE_FACE)
         || (in_accepted_plane
@@ -267,14 +282,14 @@ pub fn is_duplicate_contact(candidate: &TriangleContact, accepted: &TriangleCont
 /// contact begins (the edge), so the force is continuous, and over a flat join it is the whole of
 /// it. In a steep corner the line lies beyond the sphere (at r √2 in a right angle) and both
 /// contacts act in full.
-pub fn shared_wedge_point(first: Vec3A, second: Vec3A, radius: f32) -> Option<Vec3A> {
+pub fn shared_wedge_point(first: Vec3A, second: Vec3A, radius: f32) -> Option<WedgePoint> {
     let apart = first - second;
     let first_behind = first.dot(apart);
     let second_behind = -second.dot(apart);
-    let point = if first_behind <= 0.0 {
-        second
+    let (point, shares) = if first_behind <= 0.0 {
+        (second, [0.0, 1.0])
     } else if second_behind <= 0.0 {
-        first
+        (first, [1.0, 0.0])
     } else {
         // From the second contact's point along its plane, towards the first plane: u is the
         // part of o₁ − o₂ across o₂, and the line is reached at o₂ + (o₁·(o₁ − o₂) / |u|²) u.
@@ -283,9 +298,97 @@ pub fn shared_wedge_point(first: Vec3A, second: Vec3A, radius: f32) -> Option<Ve
         if along2 <= 0.0 {
             return None;
         }
-        second + along * (first_behind / along2)
+        // The first share is the step along u; the second, by symmetry, the step from o₁ along
+        // the first plane, each free of the cancellation that 1 - μ₁ o₁·o₂ / |o₂|² would bring
+        // where the planes nearly coincide.
+        let back = first * (first_behind / first.length_squared()) - apart;
+        let share_first = first_behind / along2;
+        (second + along * share_first, [share_first, second_behind / back.length_squared()])
     };
-    (point.length_squared() < radius * radius).then_some(point)
+    (point.length_squared() < radius * radius).then_some(WedgePoint { point, shares })
+}
+
+/// The closest point of a wedge two contacts share (`shared_wedge_point`), an offset from the
+/// centre, and its shares: y = μ₁ o₁ + μ₂ o₂, the Lagrange multipliers of the two planes over
+/// their distances (0 for a plane the point does not lie on).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WedgePoint {
+    pub point: Vec3A,
+    pub shares: [f32; 2],
+}
+
+/// How a wall contact's normal turns as the sphere's centre moves, from how its closest point
+/// follows the centre: the part of a tangential motion w that the point does not follow,
+/// (I − ∂q/∂x) w = `across` w + (`along` − `across`) (d·w) d for the unit tangent d =
+/// `direction`, so that ∂n/∂x w = −(I − ∂q/∂x) w / ρ at distance ρ. A face's point follows every
+/// motion (0, 0; so do a plane's and an end disc's); an edge's follows along the edge, d, and
+/// none across it (0, 1); a vertex's none (1, 1); a cylinder's curved surface along the axis, d,
+/// and around it by R / (R ± ρ), from outside or within (0, 1 − R / (R ± ρ)); a rim along its
+/// circle, d, by R / (R ± ρ⊥), ρ⊥ the offset's part across the axis (1 − R / (R ± ρ⊥), 1).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct NormalTurning {
+    pub direction: Vec3A,
+    pub along: f32,
+    pub across: f32,
+}
+
+impl NormalTurning {
+    /// A face, a plane, an end disc: the normal does not turn.
+    pub const NONE: NormalTurning = NormalTurning { direction: Vec3A::ZERO, along: 0.0, across: 0.0 };
+    /// A vertex: the normal turns with every tangential motion.
+    pub const VERTEX: NormalTurning = NormalTurning { direction: Vec3A::ZERO, along: 1.0, across: 1.0 };
+
+    /// (I − ∂q/∂x) w, for w in the contact's tangent plane.
+    fn unfollowed(&self, w: Vec3A) -> Vec3A {
+        w * self.across + self.direction * ((self.along - self.across) * self.direction.dot(w))
+    }
+}
+
+/// The `NormalTurning` of a contact on `feature` of `prim` (a triangle's edge `edge`), whose
+/// closest point `point` (world) lies `offset` from the centre.
+pub fn normal_turning(prim: &WallPrimitive, feature: u32, edge: u32, point: Vec3A, offset: Vec3A) -> NormalTurning {
+    match (prim.kind, feature) {
+        (PRIMITIVE_TRIANGLE, FEATURE_EDGE) => {
+            let vertices = [prim.a, prim.b, prim.c].map(Vec3A::from);
+            let along = vertices[(edge as usize + 1) % 3] - vertices[edge as usize];
+            NormalTurning { direction: along / along.length(), along: 0.0, across: 1.0 }
+        }
+        (PRIMITIVE_TRIANGLE, FEATURE_VERTEX) => NormalTurning::VERTEX,
+        (PRIMITIVE_CYLINDER, FEATURE_FACE | FEATURE_INNER_FACE | FEATURE_EDGE | FEATURE_INNER_EDGE) => {
+            let axis = Vec3A::from(prim.normal);
+            let radius = prim.c[0];
+            let off_axis = (offset - axis * axis.dot(offset)).length();
+            let outer = feature == FEATURE_FACE || feature == FEATURE_EDGE;
+            let from_axis = if outer { radius + off_axis } else { radius - off_axis };
+            if from_axis <= 0.0 {
+                return NormalTurning::VERTEX;
+            }
+            let unfollowed = 1.0 - radius / from_axis;
+            if feature == FEATURE_FACE || feature == FEATURE_INNER_FACE {
+                NormalTurning { direction: axis, along: 0.0, across: unfollowed }
+            } else {
+                let from_start = point - Vec3A::from(prim.a);
+                let tangent = axis.cross(from_start - axis * axis.dot(from_start));
+                NormalTurning { direction: tangent / tangent.length(), along: unfollowed, across: 1.0 }
+            }
+        }
+        _ => NormalTurning::NONE,
+    }
+}
+
+/// The direction of a shared wedge's force on the sphere (`shared_wedge_point`): the gradient of
+/// the wedge's depth r − |y| with respect to the centre, so that its force is the gradient of its
+/// potential. By the envelope theorem, with the planes' multipliers μᵢ (`WedgePoint::shares`),
+/// ∇(r − |y|) = (y − Σᵢ μᵢ (I − ∂qᵢ/∂x)(y − oᵢ)) / |y|: ŷ where both planes stay put (faces), turned
+/// where a plane turns with the centre (`NormalTurning`), as an edge's turns about the edge and a
+/// vertex's about the vertex. Taken as ŷ there, the wedge's force was no gradient: in a bowl of
+/// R_c = 1.5 r in 3° cells, whose diagonals make edge contacts, a frictionless sphere carried
+/// round a loop gained 1.7×10⁻⁴ m g h (validation.md, Walls).
+pub fn wedge_direction(wedge: &WedgePoint, first: (Vec3A, &NormalTurning), second: (Vec3A, &NormalTurning)) -> Vec3A {
+    let y = wedge.point;
+    let [first_share, second_share] = wedge.shares;
+    let turned = first.1.unfollowed(y - first.0) * first_share + second.1.unfollowed(y - second.0) * second_share;
+    (y - turned) / y.length()
 }
 
 /// Distance from p to the solid of a cylinder (axis a→b, radius): a roll (`inside` false) is
@@ -366,6 +469,180 @@ mod tests {
         }
     }
 
+    /// The force of a wedge a face shares with a contact whose normal turns with the centre (a
+    /// triangle's edge and vertex, a roll's and a drum's curved surface, a roll's rim) is the
+    /// gradient of the wedge's depth: `wedge_direction` within 5×10⁻⁵ of central differences
+    /// (10⁻¹⁰ m) of the depth in f64, over random centres of a 5 mm sphere 5 µm into the feature,
+    /// moved by up to 0.1 mm across, and a plane within 2 µm of its point tilted by 1–3°, wherever the wedge's point lies on the two planes'
+    /// line. The wedge's point as the direction (the planes held still) is off by up to 10⁻².
+    #[test]
+    fn wedge_forces_are_the_gradient_of_the_wedge_depth() {
+        use glam::DVec3;
+        fn wedge(first: DVec3, second: DVec3) -> DVec3 {
+            let apart = first - second;
+            let (first_behind, second_behind) = (first.dot(apart), -second.dot(apart));
+            if first_behind <= 0.0 {
+                return second;
+            }
+            if second_behind <= 0.0 {
+                return first;
+            }
+            let along = apart + second * (second_behind / second.length_squared());
+            second + along * (first_behind / along.length_squared())
+        }
+        let r = 5e-3;
+        let mut seed = 7u64;
+        let mut uniform = move || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let triangle = |a: DVec3, b: DVec3, c: DVec3| WallPrimitive {
+            a: a.as_vec3().into(),
+            b: b.as_vec3().into(),
+            c: c.as_vec3().into(),
+            kind: PRIMITIVE_TRIANGLE,
+            ..Default::default()
+        };
+        let cylinder = |radius: f64, inside: bool| WallPrimitive {
+            a: [0.0, -0.1, 0.0],
+            b: [0.0, 0.1, 0.0],
+            c: [radius as f32, if inside { 1.0 } else { 0.0 }, 0.0],
+            kind: PRIMITIVE_CYLINDER,
+            normal: [0.0, 1.0, 0.0],
+            ..Default::default()
+        };
+        // Each feature: its primitive and feature, and its closest point to a centre x (f64).
+        let (edge_start, edge_along) = (DVec3::new(-0.01, 0.0, 0.0), DVec3::new(0.02, 0.0, 0.0));
+        let vertex = DVec3::ZERO;
+        let (roll, drum) = (0.02, 0.03);
+        let radial = |x: DVec3| DVec3::new(x.x, 0.0, x.z).normalize();
+        type Closest = Box<dyn Fn(DVec3) -> DVec3>;
+        let features: [(&str, WallPrimitive, u32, Closest, DVec3); 5] = [
+            (
+                "edge",
+                triangle(edge_start, edge_start + edge_along, DVec3::new(0.0, -0.01, -1e-3)),
+                FEATURE_EDGE,
+                Box::new(move |x: DVec3| {
+                    edge_start + edge_along * ((x - edge_start).dot(edge_along) / edge_along.length_squared())
+                }),
+                DVec3::new(0.0, 0.0, r),
+            ),
+            (
+                "vertex",
+                triangle(vertex, DVec3::new(0.01, 0.0, -1e-3), DVec3::new(0.0, 0.01, -1e-3)),
+                FEATURE_VERTEX,
+                Box::new(move |_| vertex),
+                DVec3::new(0.0, 0.0, r),
+            ),
+            (
+                "roll",
+                cylinder(roll, false),
+                FEATURE_FACE,
+                Box::new(move |x: DVec3| DVec3::new(0.0, x.y, 0.0) + radial(x) * roll),
+                DVec3::new(0.0, 0.0, roll + r),
+            ),
+            (
+                "drum",
+                cylinder(drum, true),
+                FEATURE_INNER_FACE,
+                Box::new(move |x: DVec3| DVec3::new(0.0, x.y, 0.0) + radial(x) * drum),
+                DVec3::new(0.0, 0.0, -(drum - r)),
+            ),
+            (
+                "rim",
+                cylinder(roll, false),
+                FEATURE_EDGE,
+                Box::new(move |x: DVec3| DVec3::new(0.0, 0.1, 0.0) + radial(x) * roll),
+                DVec3::new(0.0, 0.1 + 0.6 * r, roll + 0.8 * r),
+            ),
+        ];
+        for (name, prim, feature, closest, touching) in features {
+            let (mut worst, mut held_still, mut lines) = (0.0f64, 0.0f64, 0);
+            for _ in 0..2000 {
+                // The centre 5 µm deeper than touching and moved by up to 0.1 mm across, and a
+                // plane through the feature's point, tilted by 1-3° about a random tangent.
+                let q0 = closest(touching);
+                let n = (q0 - touching).normalize();
+                let shift = DVec3::new(uniform() - 0.5, uniform() - 0.5, uniform() - 0.5) * 2e-4;
+                let x = touching + n * 5e-6 + (shift - n * shift.dot(n));
+                let tangent = n.any_orthonormal_vector();
+                let tangent =
+                    (tangent * (uniform() * 6.3).cos() + n.cross(tangent) * (uniform() * 6.3).sin()).normalize();
+                let tilt = (1.0 + 2.0 * uniform()).to_radians() * if uniform() < 0.5 { -1.0 } else { 1.0 };
+                let plane = n * tilt.cos() + n.cross(tangent) * tilt.sin();
+                let plane_point = q0 + n * ((uniform() - 0.5) * 4e-6);
+                let offsets = |x: DVec3| (plane * (plane_point - x).dot(plane), closest(x) - x);
+                let depth = |x: DVec3| {
+                    let (first, second) = offsets(x);
+                    r - wedge(first, second).length()
+                };
+                let (first, second) = offsets(x);
+                let Some(shared) = shared_wedge_point(first.as_vec3a(), second.as_vec3a(), r as f32) else { continue };
+                if shared.shares[0] == 0.0 || shared.shares[1] == 0.0 {
+                    continue;
+                }
+                lines += 1;
+                let h = 1e-10;
+                let gradient = DVec3::new(
+                    depth(x + DVec3::X * h) - depth(x - DVec3::X * h),
+                    depth(x + DVec3::Y * h) - depth(x - DVec3::Y * h),
+                    depth(x + DVec3::Z * h) - depth(x - DVec3::Z * h),
+                ) / (2.0 * h);
+                let point = (x + second).as_vec3a();
+                let turning = normal_turning(&prim, feature, 0, point, second.as_vec3a());
+                let direction =
+                    wedge_direction(&shared, (first.as_vec3a(), &NormalTurning::NONE), (second.as_vec3a(), &turning));
+                worst = worst.max((direction.as_dvec3() - gradient).length());
+                held_still =
+                    held_still.max((shared.point.as_dvec3() / shared.point.as_dvec3().length() - gradient).length());
+            }
+            println!("{name}: {worst:.3e} from the gradient over {lines} wedges, held still {held_still:.3e}");
+            assert!(lines > 50, "{name}: only {lines} wedges on the planes' line");
+            assert!(worst < 5e-5, "{name}: {worst:.3e} from the gradient over {lines} wedges");
+            assert!(
+                held_still > 1e-3,
+                "{name}: the still planes' direction was already the gradient ({held_still:.3e})"
+            );
+        }
+    }
+
+    /// Over a shallow ridge (a flat triangle and one falling away by 1° beyond their shared edge)
+    /// a sphere's face contact 3 µm from the edge and the other triangle's edge contact on it lie
+    /// within a few units in the last place of each other in distance: the edge is the duplicate
+    /// whichever of the two is put first. Where both report the shared edge (or a face point within
+    /// the tolerance of it) they are one contact, kept once: the face, else the one put first.
+    #[test]
+    fn a_face_contact_is_kept_over_the_neighbours_edge_on_it_in_either_order() {
+        let r = 5e-3f32;
+        let flat = [Vec3A::new(0.0, -1e-3, 0.0), Vec3A::new(0.0, 1e-3, 0.0), Vec3A::new(-1e-3, 0.0, 0.0)];
+        let falling = [Vec3A::new(0.0, -1e-3, 0.0), Vec3A::new(1e-3, 0.0, -1.745e-5), Vec3A::new(0.0, 1e-3, 0.0)];
+        let contact = |triangle: [Vec3A; 3], x: Vec3A| {
+            let cp = closest_point_on_triangle(x, triangle[0], triangle[1], triangle[2]);
+            TriangleContact { point: cp.point, offset: cp.point - x, feature: cp.feature, triangle }
+        };
+        let x = Vec3A::new(-3e-6, 0.0, r - 5e-6);
+        let (face, edge) = (contact(flat, x), contact(falling, x));
+        assert_eq!((face.feature, edge.feature), (FEATURE_FACE, FEATURE_EDGE));
+        assert!((face.offset.length() - edge.offset.length()).abs() < 2e-9, "{face:?} {edge:?}");
+        for other_first in [false, true] {
+            assert!(lies_on_other_contact(&edge, &face, other_first, r), "the edge is on the face's triangle");
+            assert!(!lies_on_other_contact(&face, &edge, other_first, r), "the face is kept");
+        }
+        // Over the edge itself both report it: one contact, the one first; a face point within
+        // the tolerance of the edge is kept over the edge in either order.
+        let over = Vec3A::new(1e-9, 0.0, r - 5e-6);
+        let (first, second) = (contact(flat, over), contact(falling, over));
+        assert!(lies_on_other_contact(&second, &first, true, r) && !lies_on_other_contact(&first, &second, false, r));
+        let near = Vec3A::new(-2e-7, 0.0, r - 5e-6);
+        let (face, edge) = (contact(flat, near), contact(falling, near));
+        for other_first in [false, true] {
+            assert!(
+                lies_on_other_contact(&edge, &face, other_first, r)
+                    && !lies_on_other_contact(&face, &edge, other_first, r)
+            );
+        }
+    }
+
     #[test]
     fn shared_wedges_of_folds_corners_and_coincident_contacts() {
         let r = 1.0e-3f32;
@@ -374,16 +651,20 @@ mod tests {
         let tilt = 1f32.to_radians();
         let first = Vec3A::new(0.0, 0.0, -0.99 * r);
         let second = Vec3A::new(tilt.sin(), 0.0, -tilt.cos()) * (0.99 * r);
-        let wedge = shared_wedge_point(first, second, r).expect("a shallow fold shares overlap");
+        let shared = shared_wedge_point(first, second, r).expect("a shallow fold shares overlap");
+        let wedge = shared.point;
         assert!(wedge.length() >= second.length() && wedge.length() < r);
+        // The shares rebuild the point from the two contacts (y = μ₁ o₁ + μ₂ o₂).
+        let [first_share, second_share] = shared.shares;
+        assert!((first * first_share + second * second_share - wedge).length() < 1e-6 * r, "{shared:?}");
         assert!((wedge.dot(first) / first.length() - first.length()).abs() < 1e-9, "on the first plane");
         assert!((wedge.dot(second) / second.length() - second.length()).abs() < 1e-9, "on the second plane");
         // Coincident contacts in any direction share the whole of the second; one a unit in the
         // last place from the other never shares more than it holds.
         let slant = Vec3A::new(-4.869056e-4, -6.0953305e-4, -6.095017e-4);
-        assert_eq!(shared_wedge_point(slant, slant, r), Some(slant));
+        assert_eq!(shared_wedge_point(slant, slant, r).map(|w| w.point), Some(slant));
         let nudged = slant + Vec3A::new(f32::EPSILON * 4.869056e-4, 0.0, 0.0);
-        let shared = shared_wedge_point(slant, nudged, r).expect("nearly coincident");
+        let shared = shared_wedge_point(slant, nudged, r).expect("nearly coincident").point;
         assert!(shared.length() >= nudged.length().min(slant.length()), "{shared} against {nudged}");
         // A right-angled corner and opposite walls share nothing within the sphere.
         assert!(shared_wedge_point(Vec3A::new(0.0, 0.0, -0.99 * r), Vec3A::new(-0.99 * r, 0.0, 0.0), r).is_none());
