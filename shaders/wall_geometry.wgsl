@@ -271,9 +271,13 @@ fn shared_wedge_point(first: vec3<f32>, second: vec3<f32>, radius: f32) -> Wedge
             return WedgePoint(vec3<f32>(0.0), vec2<f32>(0.0), false);
         }
         let back = first * (first_behind / dot(first, first)) - apart;
+        let back2 = dot(back, back);
+        if back2 <= 0.0 {
+            return WedgePoint(vec3<f32>(0.0), vec2<f32>(0.0), false);
+        }
         let share_first = first_behind / along2;
         point = second + along * share_first;
-        shares = vec2<f32>(share_first, second_behind / dot(back, back));
+        shares = vec2<f32>(share_first, second_behind / back2);
     }
     return WedgePoint(point, shares, dot(point, point) < radius * radius);
 }

@@ -438,7 +438,7 @@ fn modelled_passes(world: &World, p: &Particles, cells: &CellLists, lanes: std::
         + bookkeeping
         + passed_on
         + (w + 1)
-        + w * (w + 1) / 2
+        + w * (w + 1)
         + w * (wsl + 1)
         + (wsl + 1) * 6
         + wsl * (wsl + 1)

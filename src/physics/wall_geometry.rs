@@ -194,7 +194,7 @@ pub fn lies_on_triangle(point: Vec3A, triangle: [Vec3A; 3], radius: f32) -> bool
 /// whose other half reports the fold line. Decided from the points, whichever of the two the
 /// order by distance puts first: over a shallow ridge a face contact and the neighbour's edge
 /// contact on it lie a few units in the last place apart in distance, and taken as the nearer,
-/// the edge once dropped the face, whose plane and wedges differ (validation.md, Walls). Where
+/// the edge once dropped the face, whose plane and wedges differ (validation.md, Known defects). Where
 /// each point lies on the other's triangle (both report one shared edge or vertex) they are one
 /// contact, kept once: the face before the edge before the vertex, then the one first in the
 /// order (`other_first`).
@@ -302,8 +302,12 @@ pub fn shared_wedge_point(first: Vec3A, second: Vec3A, radius: f32) -> Option<We
         // the first plane, each free of the cancellation that 1 - μ₁ o₁·o₂ / |o₂|² would bring
         // where the planes nearly coincide.
         let back = first * (first_behind / first.length_squared()) - apart;
+        let back2 = back.length_squared();
+        if back2 <= 0.0 {
+            return None;
+        }
         let share_first = first_behind / along2;
-        (second + along * share_first, [share_first, second_behind / back.length_squared()])
+        (second + along * share_first, [share_first, second_behind / back2])
     };
     (point.length_squared() < radius * radius).then_some(WedgePoint { point, shares })
 }
@@ -383,7 +387,8 @@ pub fn normal_turning(prim: &WallPrimitive, feature: u32, edge: u32, point: Vec3
 /// where a plane turns with the centre (`NormalTurning`), as an edge's turns about the edge and a
 /// vertex's about the vertex. Taken as ŷ there, the wedge's force was no gradient: in a bowl of
 /// R_c = 1.5 r in 3° cells, whose diagonals make edge contacts, a frictionless sphere carried
-/// round a loop gained 1.7×10⁻⁴ m g h (validation.md, Walls).
+/// round a loop of 25 µm took up to 1.6×10⁻³ of its elastic energy from the walls (validation.md,
+/// Walls and Known defects).
 pub fn wedge_direction(wedge: &WedgePoint, first: (Vec3A, &NormalTurning), second: (Vec3A, &NormalTurning)) -> Vec3A {
     let y = wedge.point;
     let [first_share, second_share] = wedge.shares;
@@ -470,7 +475,8 @@ mod tests {
     }
 
     /// The force of a wedge a face shares with a contact whose normal turns with the centre (a
-    /// triangle's edge and vertex, a roll's and a drum's curved surface, a roll's rim) is the
+    /// triangle's edges and vertex, a roll's curved surface, a drum's from within and outside, a
+    /// roll's rim and a drum's from within) is the
     /// gradient of the wedge's depth: `wedge_direction` within 5×10⁻⁵ of central differences
     /// (10⁻¹⁰ m) of the depth in f64, over random centres of a 5 mm sphere 5 µm into the feature,
     /// moved by up to 0.1 mm across, and a plane within 2 µm of its point tilted by 1–3°, wherever the wedge's point lies on the two planes'
@@ -517,20 +523,34 @@ mod tests {
         let (roll, drum) = (0.02, 0.03);
         let radial = |x: DVec3| DVec3::new(x.x, 0.0, x.z).normalize();
         type Closest = Box<dyn Fn(DVec3) -> DVec3>;
-        let features: [(&str, WallPrimitive, u32, Closest, DVec3); 5] = [
+        let on_edge =
+            move |x: DVec3| edge_start + edge_along * ((x - edge_start).dot(edge_along) / edge_along.length_squared());
+        let below = DVec3::new(0.0, -0.01, -1e-3);
+        let around = move |radius: f64, y: f64| -> Closest {
+            Box::new(move |x: DVec3| DVec3::new(0.0, y, 0.0) + radial(x) * radius)
+        };
+        let features: [(&str, WallPrimitive, u32, u32, Closest, DVec3); 8] = [
             (
-                "edge",
-                triangle(edge_start, edge_start + edge_along, DVec3::new(0.0, -0.01, -1e-3)),
+                "edge ab",
+                triangle(edge_start, edge_start + edge_along, below),
                 FEATURE_EDGE,
-                Box::new(move |x: DVec3| {
-                    edge_start + edge_along * ((x - edge_start).dot(edge_along) / edge_along.length_squared())
-                }),
+                0,
+                Box::new(on_edge),
+                DVec3::new(0.0, 0.0, r),
+            ),
+            (
+                "edge bc",
+                triangle(below, edge_start, edge_start + edge_along),
+                FEATURE_EDGE,
+                1,
+                Box::new(on_edge),
                 DVec3::new(0.0, 0.0, r),
             ),
             (
                 "vertex",
                 triangle(vertex, DVec3::new(0.01, 0.0, -1e-3), DVec3::new(0.0, 0.01, -1e-3)),
                 FEATURE_VERTEX,
+                0,
                 Box::new(move |_| vertex),
                 DVec3::new(0.0, 0.0, r),
             ),
@@ -538,25 +558,44 @@ mod tests {
                 "roll",
                 cylinder(roll, false),
                 FEATURE_FACE,
+                0,
                 Box::new(move |x: DVec3| DVec3::new(0.0, x.y, 0.0) + radial(x) * roll),
                 DVec3::new(0.0, 0.0, roll + r),
             ),
             (
-                "drum",
+                "drum from within",
                 cylinder(drum, true),
                 FEATURE_INNER_FACE,
+                0,
                 Box::new(move |x: DVec3| DVec3::new(0.0, x.y, 0.0) + radial(x) * drum),
                 DVec3::new(0.0, 0.0, -(drum - r)),
+            ),
+            (
+                "drum from outside",
+                cylinder(drum, true),
+                FEATURE_FACE,
+                0,
+                Box::new(move |x: DVec3| DVec3::new(0.0, x.y, 0.0) + radial(x) * drum),
+                DVec3::new(0.0, 0.0, drum + r),
             ),
             (
                 "rim",
                 cylinder(roll, false),
                 FEATURE_EDGE,
-                Box::new(move |x: DVec3| DVec3::new(0.0, 0.1, 0.0) + radial(x) * roll),
+                0,
+                around(roll, 0.1),
                 DVec3::new(0.0, 0.1 + 0.6 * r, roll + 0.8 * r),
             ),
+            (
+                "drum's rim from within",
+                cylinder(drum, true),
+                FEATURE_INNER_EDGE,
+                0,
+                around(drum, 0.1),
+                DVec3::new(0.0, 0.1 + 0.6 * r, drum - 0.8 * r),
+            ),
         ];
-        for (name, prim, feature, closest, touching) in features {
+        for (name, prim, feature, edge, closest, touching) in features {
             let (mut worst, mut held_still, mut lines) = (0.0f64, 0.0f64, 0);
             for _ in 0..2000 {
                 // The centre 5 µm deeper than touching and moved by up to 0.1 mm across, and a
@@ -589,7 +628,7 @@ mod tests {
                     depth(x + DVec3::Z * h) - depth(x - DVec3::Z * h),
                 ) / (2.0 * h);
                 let point = (x + second).as_vec3a();
-                let turning = normal_turning(&prim, feature, 0, point, second.as_vec3a());
+                let turning = normal_turning(&prim, feature, edge, point, second.as_vec3a());
                 let direction =
                     wedge_direction(&shared, (first.as_vec3a(), &NormalTurning::NONE), (second.as_vec3a(), &turning));
                 worst = worst.max((direction.as_dvec3() - gradient).length());
