@@ -526,9 +526,12 @@ mod tests {
         let on_edge =
             move |x: DVec3| edge_start + edge_along * ((x - edge_start).dot(edge_along) / edge_along.length_squared());
         let below = DVec3::new(0.0, -0.01, -1e-3);
-        let around = move |radius: f64, y: f64| -> Closest {
-            Box::new(move |x: DVec3| DVec3::new(0.0, y, 0.0) + radial(x) * radius)
+        // A cylinder's curved surface at the centre's place along the axis (`end` None), or its
+        // rim at the end y = `end`.
+        let around = move |radius: f64, end: Option<f64>| -> Closest {
+            Box::new(move |x: DVec3| DVec3::new(0.0, end.unwrap_or(x.y), 0.0) + radial(x) * radius)
         };
+        let beyond_end = |from_axis: f64| DVec3::new(0.0, 0.1 + 0.6 * r, from_axis);
         let features: [(&str, WallPrimitive, u32, u32, Closest, DVec3); 8] = [
             (
                 "edge ab",
@@ -536,7 +539,7 @@ mod tests {
                 FEATURE_EDGE,
                 0,
                 Box::new(on_edge),
-                DVec3::new(0.0, 0.0, r),
+                DVec3::Z * r,
             ),
             (
                 "edge bc",
@@ -544,55 +547,34 @@ mod tests {
                 FEATURE_EDGE,
                 1,
                 Box::new(on_edge),
-                DVec3::new(0.0, 0.0, r),
+                DVec3::Z * r,
             ),
             (
                 "vertex",
-                triangle(vertex, DVec3::new(0.01, 0.0, -1e-3), DVec3::new(0.0, 0.01, -1e-3)),
+                triangle(vertex, DVec3::X * 0.01 - DVec3::Z * 1e-3, below * -1.0 - DVec3::Z * 2e-3),
                 FEATURE_VERTEX,
                 0,
                 Box::new(move |_| vertex),
-                DVec3::new(0.0, 0.0, r),
+                DVec3::Z * r,
             ),
-            (
-                "roll",
-                cylinder(roll, false),
-                FEATURE_FACE,
-                0,
-                Box::new(move |x: DVec3| DVec3::new(0.0, x.y, 0.0) + radial(x) * roll),
-                DVec3::new(0.0, 0.0, roll + r),
-            ),
+            ("roll", cylinder(roll, false), FEATURE_FACE, 0, around(roll, None), DVec3::Z * (roll + r)),
             (
                 "drum from within",
                 cylinder(drum, true),
                 FEATURE_INNER_FACE,
                 0,
-                Box::new(move |x: DVec3| DVec3::new(0.0, x.y, 0.0) + radial(x) * drum),
-                DVec3::new(0.0, 0.0, -(drum - r)),
+                around(drum, None),
+                DVec3::Z * -(drum - r),
             ),
-            (
-                "drum from outside",
-                cylinder(drum, true),
-                FEATURE_FACE,
-                0,
-                Box::new(move |x: DVec3| DVec3::new(0.0, x.y, 0.0) + radial(x) * drum),
-                DVec3::new(0.0, 0.0, drum + r),
-            ),
-            (
-                "rim",
-                cylinder(roll, false),
-                FEATURE_EDGE,
-                0,
-                around(roll, 0.1),
-                DVec3::new(0.0, 0.1 + 0.6 * r, roll + 0.8 * r),
-            ),
+            ("drum from outside", cylinder(drum, true), FEATURE_FACE, 0, around(drum, None), DVec3::Z * (drum + r)),
+            ("rim", cylinder(roll, false), FEATURE_EDGE, 0, around(roll, Some(0.1)), beyond_end(roll + 0.8 * r)),
             (
                 "drum's rim from within",
                 cylinder(drum, true),
                 FEATURE_INNER_EDGE,
                 0,
-                around(drum, 0.1),
-                DVec3::new(0.0, 0.1 + 0.6 * r, drum - 0.8 * r),
+                around(drum, Some(0.1)),
+                beyond_end(drum - 0.8 * r),
             ),
         ];
         for (name, prim, feature, edge, closest, touching) in features {
