@@ -86,19 +86,20 @@ fn distance_from_plane(normal: vec3<f32>, surface: CellSurface, x: vec3<f32>, re
     return dot(normal, (x - surface.anchor) + residual) - surface.offset;
 }
 
+// A triangle's `edge` (0 ab, 1 bc, 2 ca) as q1 - q0 (the CPU's edge_vector).
+fn edge_vector(prim: WallPrimitive, edge: u32) -> vec3<f32> {
+    if edge == 1u {
+        return prim.c - prim.b;
+    } else if edge == 2u {
+        return prim.a - prim.c;
+    }
+    return prim.b - prim.a;
+}
+
 // The unit normal, in the face's plane, out of a triangle across its edge (0 ab, 1 bc, 2 ca)
 // (the CPU's physics::wall_geometry::edge_normal).
 fn edge_normal(prim: WallPrimitive, edge: u32) -> vec3<f32> {
-    var q0 = prim.a;
-    var q1 = prim.b;
-    if edge == 1u {
-        q0 = prim.b;
-        q1 = prim.c;
-    } else if edge == 2u {
-        q0 = prim.c;
-        q1 = prim.a;
-    }
-    let outwards = cross(q1 - q0, prim.normal);
+    let outwards = cross(edge_vector(prim, edge), prim.normal);
     return outwards / sqrt(dot(outwards, outwards));
 }
 
@@ -297,9 +298,8 @@ fn unfollowed(turning: NormalTurning, w: vec3<f32>) -> vec3<f32> {
 // The turning of a contact on `feature` of `prim` (physics::wall_geometry::normal_turning).
 fn normal_turning(prim: WallPrimitive, feature: u32, edge: u32, point: vec3<f32>, offset: vec3<f32>) -> NormalTurning {
     if prim.kind == PRIMITIVE_TRIANGLE && feature == FEATURE_EDGE {
-        var vertices = array<vec3<f32>, 3>(prim.a, prim.b, prim.c);
-        let along = vertices[(edge + 1u) % 3u] - vertices[edge];
-        return NormalTurning(along / sqrt(dot(along, along)), 0.0, 1.0);
+        let line = edge_vector(prim, edge);
+        return NormalTurning(line / sqrt(dot(line, line)), 0.0, 1.0);
     }
     if prim.kind == PRIMITIVE_TRIANGLE && feature == FEATURE_VERTEX {
         return NormalTurning(vec3<f32>(0.0), 1.0, 1.0);

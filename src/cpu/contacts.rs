@@ -332,10 +332,10 @@ struct WallCandidate {
 }
 
 impl WallCandidate {
-    /// Its offset and how its normal turns (`normal_turning`), for the force of a wedge it shares.
-    fn turning(&self, inp: &ContactInputs) -> (Vec3A, NormalTurning) {
+    /// How its normal turns (`normal_turning`), for the force of a wedge it shares.
+    fn turning(&self, inp: &ContactInputs) -> NormalTurning {
         let prim = &inp.walls.primitives[self.primitive as usize];
-        (self.offset, normal_turning(prim, self.feature, self.edge, self.point, self.offset))
+        normal_turning(prim, self.feature, self.edge, self.point, self.offset)
     }
 
     fn precedes(&self, other: &WallCandidate) -> bool {
@@ -853,10 +853,11 @@ fn resolve_wall_contacts(
         let r_eff = wall_contact_radius(prim, cand.feature, radius, cand.offset);
         let law = (gap < 0.0).then(|| normal_force(table, -gap, contact_velocity.dot(normal), mass, r_eff));
         let (mut shared, mut parent, mut link) = (None, a, 0.0);
-        if let Some((point, b)) = wedge[a] {
-            let depth = point.point.length();
-            let (nearer, this) = (candidates[accepted[b]].turning(inp), cand.turning(inp));
-            let direction = wedge_direction(&point, (nearer.0, &nearer.1), (this.0, &this.1));
+        if let Some((wedge_point, b)) = wedge[a] {
+            let depth = wedge_point.point.length();
+            let nearer = &candidates[accepted[b]];
+            let (nearer_turning, turning) = (nearer.turning(inp), cand.turning(inp));
+            let direction = wedge_direction(&wedge_point, (nearer.offset, &nearer_turning), (cand.offset, &turning));
             // The wedge's depth changes with the centre's motion alone (the sphere's spin moves no
             // point of the wedge), at the rate of its gradient.
             let n = normal_force(table, radius - depth, (v - surface).dot(direction), mass, r_eff);

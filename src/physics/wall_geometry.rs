@@ -94,10 +94,14 @@ pub fn distance_from_plane(normal: Vec3A, surface: &CellSurface, x: Vec3A, resid
 /// 2 ca): (q1 − q0) × n normalised, from the f32 vertices and the stored normal, as the GPU
 /// computes it (its cell's `CellSurface::edge_offsets` are measured along the exact one, in f64).
 pub fn edge_normal(prim: &WallPrimitive, edge: u32) -> Vec3A {
-    let vertices = [prim.a, prim.b, prim.c].map(Vec3A::from);
-    let (from, to) = (vertices[edge as usize], vertices[(edge as usize + 1) % 3]);
-    let outwards = (to - from).cross(Vec3A::from(prim.normal));
+    let outwards = edge_vector(prim, edge).cross(Vec3A::from(prim.normal));
     outwards / outwards.length()
+}
+
+/// A triangle's `edge` (0 ab, 1 bc, 2 ca) as the vector q1 − q0 of its f32 vertices.
+fn edge_vector(prim: &WallPrimitive, edge: u32) -> Vec3A {
+    let vertices = [prim.a, prim.b, prim.c].map(Vec3A::from);
+    vertices[(edge as usize + 1) % 3] - vertices[edge as usize]
 }
 
 /// Signed distance of the full centre, within the face's plane, outside a triangle's `edge` line
@@ -353,9 +357,8 @@ impl NormalTurning {
 pub fn normal_turning(prim: &WallPrimitive, feature: u32, edge: u32, point: Vec3A, offset: Vec3A) -> NormalTurning {
     match (prim.kind, feature) {
         (PRIMITIVE_TRIANGLE, FEATURE_EDGE) => {
-            let vertices = [prim.a, prim.b, prim.c].map(Vec3A::from);
-            let along = vertices[(edge as usize + 1) % 3] - vertices[edge as usize];
-            NormalTurning { direction: along / along.length(), along: 0.0, across: 1.0 }
+            let line = edge_vector(prim, edge);
+            NormalTurning { direction: line / line.length(), along: 0.0, across: 1.0 }
         }
         (PRIMITIVE_TRIANGLE, FEATURE_VERTEX) => NormalTurning::VERTEX,
         (PRIMITIVE_CYLINDER, FEATURE_FACE | FEATURE_INNER_FACE | FEATURE_EDGE | FEATURE_INNER_EDGE) => {
@@ -476,11 +479,11 @@ mod tests {
 
     /// The force of a wedge a face shares with a contact whose normal turns with the centre (a
     /// triangle's edges and vertex, a roll's curved surface, a drum's from within and outside, a
-    /// roll's rim and a drum's from within) is the
-    /// gradient of the wedge's depth: `wedge_direction` within 5×10⁻⁵ of central differences
-    /// (10⁻¹⁰ m) of the depth in f64, over random centres of a 5 mm sphere 5 µm into the feature,
-    /// moved by up to 0.1 mm across, and a plane within 2 µm of its point tilted by 1–3°, wherever the wedge's point lies on the two planes'
-    /// line. The wedge's point as the direction (the planes held still) is off by up to 10⁻².
+    /// roll's rim and a drum's from within) is the gradient of the wedge's depth:
+    /// `wedge_direction` within 5×10⁻⁵ of central differences (10⁻¹⁰ m) of the depth in f64, over
+    /// random centres of a 5 mm sphere 5 µm into the feature, moved by up to 0.1 mm across, and a
+    /// plane within 2 µm of its point tilted by 1–3°, wherever the wedge's point lies on the two
+    /// planes' line. The wedge's point as the direction (the planes held still) is off by up to 10⁻².
     #[test]
     fn wedge_forces_are_the_gradient_of_the_wedge_depth() {
         use glam::DVec3;
